@@ -1,0 +1,18 @@
+//! Geometry for tssr: everything around the network, with no ML dependency.
+//!
+//! - [`io`]: read OBJ / PLY / STL / OFF / glTF / GLB (polygons ear-clipped), write OBJ / PLY / GLB.
+//! - [`tokenizer`]: the Meshtron tokenizer of method.md §1 (normalise → quantise → clean → sort → emit).
+//! - [`pointcloud`]: area-uniform surface samples with normals, farthest-point sampling, point IO.
+//! - [`metrics`]: HD, CD-L1, CD-L2, NC, F1 of method.md §6 through a [`bvh`]; the [`topology`] report.
+//! - [`shapes`]: a seeded generator of artist-like low-poly shapes.
+//! - [`render`]: flat-shaded PNG renders and multi-view sheets.
+
+pub mod error;
+pub mod geom;
+pub mod mesh;
+
+pub use error::{AtPath, FileError, MeshError};
+pub use mesh::Mesh;
+pub mod atomic;
+pub mod pointcloud;
+pub use pointcloud::PointCloud;
