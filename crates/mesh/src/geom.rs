@@ -77,9 +77,9 @@ impl Aabb {
     }
     #[inline]
     pub fn grow(&mut self, p: V3) {
-        for k in 0..3 {
-            self.min[k] = self.min[k].min(p[k]);
-            self.max[k] = self.max[k].max(p[k]);
+        for ((lo, hi), c) in self.min.iter_mut().zip(self.max.iter_mut()).zip(p) {
+            *lo = lo.min(c);
+            *hi = hi.max(c);
         }
     }
     #[inline]
@@ -106,11 +106,11 @@ impl Aabb {
     /// Squared distance from `p` to the box (0 inside).
     #[inline]
     pub fn dist2(&self, p: V3) -> f64 {
-        let mut d = 0.0;
-        for k in 0..3 {
-            let v = (self.min[k] - p[k]).max(0.0).max(p[k] - self.max[k]);
-            d += v * v;
-        }
-        d
+        (0..3)
+            .map(|k| {
+                let v = (self.min[k] - p[k]).max(0.0).max(p[k] - self.max[k]);
+                v * v
+            })
+            .sum()
     }
 }

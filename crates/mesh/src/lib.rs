@@ -16,3 +16,7 @@ pub use mesh::Mesh;
 pub mod atomic;
 pub mod pointcloud;
 pub use pointcloud::PointCloud;
+pub mod bvh;
+pub mod metrics;
+pub mod tokenizer;
+pub mod topology;

@@ -1,0 +1,223 @@
+//! Tokens → mesh (method.md §1.7): group by 9, dequantise, merge (and optionally weld) vertices,
+//! drop degenerate and duplicate faces. Never panics, whatever the ids.
+
+use std::collections::{HashMap, HashSet};
+
+use crate::mesh::Mesh;
+
+use super::encode::rotate_min_first;
+use super::vocab::Vocab;
+
+/// Options of the detokenizer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecodeOptions {
+    /// Merge vertices within this many bins (Chebyshev distance on the grid) before dropping
+    /// degenerate faces. 0 is the exact detokenizer.
+    pub weld: u32,
+}
+
+impl DecodeOptions {
+    /// The exact detokenizer (no welding).
+    pub fn exact() -> DecodeOptions {
+        DecodeOptions { weld: 0 }
+    }
+}
+
+/// Detokenize any sequence of ids into a mesh in the unit frame (z up).
+///
+/// A trailing partial face is ignored; a face with a non-coordinate id is dropped.
+pub fn detokenize(tokens: &[u32], vocab: Vocab, opts: &DecodeOptions) -> Mesh {
+    // Corners as grid cells [x, y, z]; merge equal cells.
+    let mut cell_of: HashMap<[u32; 3], u32> = HashMap::new();
+    let mut cells: Vec<[u32; 3]> = Vec::new();
+    let mut uses: Vec<u32> = Vec::new();
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(tokens.len() / 9);
+    for face in tokens.chunks_exact(9) {
+        if !face.iter().all(|&t| vocab.is_coord(t)) {
+            continue;
+        }
+        let mut f = [0u32; 3];
+        for (k, c) in face.chunks_exact(3).enumerate() {
+            let q = [c[2], c[1], c[0]];
+            let next = cells.len() as u32;
+            let id = *cell_of.entry(q).or_insert(next);
+            if id == next {
+                cells.push(q);
+                uses.push(0);
+            }
+            uses[id as usize] += 1;
+            f[k] = id;
+        }
+        faces.push(f);
+    }
+
+    // Optional weld: greedy clusters around the most used vertices, so chains do not collapse.
+    let target: Vec<u32> =
+        if opts.weld > 0 { weld(&cells, &uses, &cell_of, opts.weld) } else { (0..cells.len() as u32).collect() };
+
+    // Keep the used representatives, sorted by (z, y, x) for a canonical output.
+    let mut reps: Vec<u32> = {
+        let mut seen = vec![false; cells.len()];
+        let mut r = Vec::new();
+        for &t in &target {
+            if !seen[t as usize] {
+                seen[t as usize] = true;
+                r.push(t);
+            }
+        }
+        r
+    };
+    reps.sort_unstable_by_key(|&c| {
+        let [x, y, z] = cells[c as usize];
+        (z, y, x)
+    });
+    let mut index = vec![u32::MAX; cells.len()];
+    for (i, &c) in reps.iter().enumerate() {
+        index[c as usize] = i as u32;
+    }
+
+    let mut seen = HashSet::with_capacity(faces.len());
+    let mut out_faces = Vec::with_capacity(faces.len());
+    for f in faces {
+        let [a, b, c] = f.map(|i| index[target[i as usize] as usize]);
+        if a == b || b == c || a == c {
+            continue;
+        }
+        let mut key = [a, b, c];
+        key.sort_unstable();
+        if seen.insert(key) {
+            out_faces.push(rotate_min_first([a, b, c]));
+        }
+    }
+
+    let mut used = vec![false; reps.len()];
+    for f in &out_faces {
+        for &i in f {
+            used[i as usize] = true;
+        }
+    }
+    let mut compact = vec![u32::MAX; reps.len()];
+    let mut vertices = Vec::with_capacity(reps.len());
+    for (i, &c) in reps.iter().enumerate() {
+        if used[i] {
+            compact[i] = vertices.len() as u32;
+            vertices.push(cells[c as usize].map(|q| vocab.dequantize(q) as f32));
+        }
+    }
+    let faces = out_faces.into_iter().map(|f| f.map(|i| compact[i as usize])).collect();
+    Mesh::new(vertices, faces).expect("bin centres are finite and indices compacted")
+}
+
+/// For each cell, the cell it is welded to.
+fn weld(cells: &[[u32; 3]], uses: &[u32], cell_of: &HashMap<[u32; 3], u32>, w: u32) -> Vec<u32> {
+    const UNSET: u32 = u32::MAX;
+    let mut order: Vec<u32> = (0..cells.len() as u32).collect();
+    // Most used first; ties by (z, y, x) so the result does not depend on corner order.
+    order.sort_unstable_by_key(|&c| {
+        let [x, y, z] = cells[c as usize];
+        (std::cmp::Reverse(uses[c as usize]), z, y, x)
+    });
+    let mut target = vec![UNSET; cells.len()];
+    let w = w as i64;
+    let span = (2 * w + 1).pow(3) as usize;
+    for &c in &order {
+        if target[c as usize] != UNSET {
+            continue;
+        }
+        target[c as usize] = c;
+        let [x, y, z] = cells[c as usize].map(|v| v as i64);
+        let mut visit = |q: [i64; 3]| {
+            if q.iter().any(|&v| v < 0 || v > u32::MAX as i64) {
+                return;
+            }
+            if let Some(&n) = cell_of.get(&q.map(|v| v as u32)) {
+                if target[n as usize] == UNSET {
+                    target[n as usize] = c;
+                }
+            }
+        };
+        if span <= 4 * cells.len() {
+            for dz in -w..=w {
+                for dy in -w..=w {
+                    for dx in -w..=w {
+                        visit([x + dx, y + dy, z + dz]);
+                    }
+                }
+            }
+        } else {
+            // A wide weld on few vertices: scan the vertices instead of the neighbourhood.
+            for q in cells {
+                let q = q.map(|v| v as i64);
+                if (q[0] - x).abs() <= w && (q[1] - y).abs() <= w && (q[2] - z).abs() <= w {
+                    visit(q);
+                }
+            }
+        }
+    }
+    target
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn v(bins: u32) -> Vocab {
+        Vocab::new(bins).unwrap()
+    }
+
+    #[test]
+    fn drops_bad_faces_and_partial_tail() {
+        let vb = v(16);
+        let good = [0, 0, 0, 0, 0, 5, 0, 5, 0];
+        let masked = [0, 0, 0, 16, 0, 5, 0, 5, 0];
+        let degenerate = [1, 1, 1, 1, 1, 1, 2, 2, 2];
+        let toks: Vec<u32> = [&good[..], &masked, &degenerate, &good, &[3, 3]].concat();
+        let m = detokenize(&toks, vb, &DecodeOptions::exact());
+        assert_eq!(m.num_faces(), 1, "masked, degenerate, duplicate and partial faces are dropped");
+        assert_eq!(m.num_vertices(), 3);
+    }
+
+    #[test]
+    fn weld_merges_near_misses_and_drops_collapsed_faces() {
+        let vb = v(64);
+        // Two triangles that should share the edge (0,0,0)-(10,0,0) but are one bin off.
+        let t1 = [0, 0, 0, 0, 0, 10, 0, 10, 0];
+        // Corners (x, y, z): (0, 1, 0) ≈ (0, 0, 0), a new (5, 0, 10), (11, 0, 1) ≈ (10, 0, 0).
+        let t2 = [0, 1, 0, 10, 0, 5, 1, 0, 11];
+        let toks: Vec<u32> = [t1, t2].concat();
+        let exact = detokenize(&toks, vb, &DecodeOptions::exact());
+        assert_eq!(exact.num_vertices(), 6);
+        let welded = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        assert_eq!(welded.num_faces(), 2);
+        assert_eq!(welded.num_vertices(), 4);
+        // A sliver whose corners are all within one bin collapses.
+        let sliver = [5, 5, 5, 5, 5, 6, 5, 6, 5];
+        assert_eq!(detokenize(&sliver, vb, &DecodeOptions { weld: 1 }).num_faces(), 0);
+        assert_eq!(detokenize(&sliver, vb, &DecodeOptions::exact()).num_faces(), 1);
+    }
+
+    #[test]
+    fn weld_does_not_chain() {
+        // A row of vertices one bin apart: a greedy weld merges neighbours of a centre, not the row.
+        let vb = v(64);
+        let mut toks = Vec::new();
+        for x in 0..10u32 {
+            toks.extend_from_slice(&[0, 0, x, 0, 20, x, 20, 0, x]);
+        }
+        let m = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        let xs: HashSet<u32> = m.vertices().iter().map(|p| vb.quantize(p[0] as f64)).collect();
+        assert!(xs.len() >= 3, "a weld of 1 bin must not collapse a 10-bin row: {xs:?}");
+    }
+
+    proptest! {
+        #[test]
+        fn never_panics(toks in prop::collection::vec(0u32..40, 0..300), bins in 2u32..40, weld in 0u32..4) {
+            let m = detokenize(&toks, v(bins), &DecodeOptions { weld });
+            prop_assert!(m.num_faces() <= toks.len() / 9);
+            for p in m.vertices() {
+                prop_assert!(p.iter().all(|c| (-0.5..=0.5).contains(c)));
+            }
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! The topology report of a mesh: faces, vertices, components, boundary and non-manifold edges,
+//! degenerate faces, watertightness.
+
+use std::collections::HashMap;
+
+use crate::mesh::Mesh;
+
+/// Topology statistics (the keys of `tssr inspect --json`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct TopologyReport {
+    pub faces: usize,
+    /// Vertices used by at least one face.
+    pub vertices: usize,
+    /// Connected components (faces connected through shared vertices).
+    pub components: usize,
+    /// Undirected edges used by exactly one face.
+    pub boundary_edges: usize,
+    /// Undirected edges used by more than two faces.
+    pub non_manifold_edges: usize,
+    /// Faces with a repeated vertex or (near) zero area.
+    pub degenerate_faces: usize,
+    /// Non-empty, no boundary and no non-manifold edge.
+    pub watertight: bool,
+}
+
+impl TopologyReport {
+    /// No degenerate face and no non-manifold edge.
+    pub fn is_clean(&self) -> bool {
+        self.degenerate_faces == 0 && self.non_manifold_edges == 0
+    }
+}
+
+/// Compute the topology report of `mesh`.
+pub fn topology(mesh: &Mesh) -> TopologyReport {
+    let n = mesh.num_vertices();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    let mut used = vec![false; n];
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.num_faces() * 3 / 2 + 1);
+    let scale = mesh.bbox().longest_side();
+    let area_eps = 1e-12 * scale * scale;
+    let mut degenerate_faces = 0;
+    for (fi, f) in mesh.faces().iter().enumerate() {
+        let repeated = f[0] == f[1] || f[1] == f[2] || f[0] == f[2];
+        if repeated || mesh.face_area(fi) <= area_eps {
+            degenerate_faces += 1;
+        }
+        for k in 0..3 {
+            used[f[k] as usize] = true;
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if a != b {
+                *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent[ra as usize] = rb;
+            }
+        }
+    }
+    let vertices = used.iter().filter(|&&u| u).count();
+    let components = (0..n as u32).filter(|&v| used[v as usize] && find(&mut parent, v) == v).count();
+    let boundary_edges = edges.values().filter(|&&c| c == 1).count();
+    let non_manifold_edges = edges.values().filter(|&&c| c > 2).count();
+    TopologyReport {
+        faces: mesh.num_faces(),
+        vertices,
+        components,
+        boundary_edges,
+        non_manifold_edges,
+        degenerate_faces,
+        watertight: mesh.num_faces() > 0 && boundary_edges == 0 && non_manifold_edges == 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetra() -> Mesh {
+        Mesh::new(
+            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]],
+            vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn closed_tetrahedron() {
+        let r = topology(&tetra());
+        assert_eq!(
+            r,
+            TopologyReport {
+                faces: 4,
+                vertices: 4,
+                components: 1,
+                boundary_edges: 0,
+                non_manifold_edges: 0,
+                degenerate_faces: 0,
+                watertight: true
+            }
+        );
+    }
+
+    #[test]
+    fn open_two_part_non_manifold() {
+        let mut m = tetra();
+        let (v, mut f) = m.clone().into_parts();
+        f.pop(); // open: 3 boundary edges
+        m = Mesh::new(v, f).unwrap();
+        let mut two = m.clone();
+        two.append(&tetra());
+        let r = topology(&two);
+        assert_eq!((r.components, r.boundary_edges, r.watertight), (2, 3, false));
+        // Three faces on one edge, and a degenerate face.
+        let fan = Mesh::new(
+            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., -1., 0.], [0., 0., 1.], [2., 0., 0.]],
+            vec![[0, 1, 2], [1, 0, 3], [0, 1, 4], [0, 1, 5]],
+        )
+        .unwrap();
+        let r = topology(&fan);
+        assert_eq!((r.non_manifold_edges, r.degenerate_faces), (1, 1));
+    }
+}
