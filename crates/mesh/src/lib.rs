@@ -18,5 +18,7 @@ pub mod pointcloud;
 pub use pointcloud::PointCloud;
 pub mod bvh;
 pub mod metrics;
+pub mod render;
+pub mod shapes;
 pub mod tokenizer;
 pub mod topology;
