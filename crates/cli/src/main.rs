@@ -1,1 +1,69 @@
-fn main() {}
+//! `tssr`: the command-line tool. Thin glue over the library crates; every command is one file in
+//! `commands/`. Exit codes: 0 success, 1 runtime error, 2 usage error.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+/// The system allocator re-faults big tensor buffers on every step; mimalloc keeps them.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+mod input;
+
+#[derive(Parser)]
+#[command(name = "tssr", version, about = "TSSR: artist-style triangle meshes from point clouds (discrete diffusion)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Topology report of a mesh (faces, vertices, components, boundary/non-manifold edges, ...).
+    Inspect(commands::inspect::Args),
+    /// Mesh → tokens (one face per line, 9 integers), method.md §1.
+    Tokenize(commands::tokenize::Args),
+    /// Tokens → mesh in the normalised frame (z up).
+    Detokenize(commands::detokenize::Args),
+    /// Area-uniform surface samples with face normals.
+    Sample(commands::sample::Args),
+    /// HD, CD-L1, CD-L2, NC and F1 of a predicted mesh against a ground truth, method.md §6.
+    Metrics(commands::metrics::Args),
+    /// Write seeded procedural low-poly shapes (OBJ files and a manifest).
+    Shapes(commands::shapes::Args),
+    /// Render a mesh (optionally beside its input points) to PNG.
+    Render(commands::render::Args),
+    /// Describe a model config (resolved, with parameter counts) or a checkpoint.
+    Info(commands::info::Args),
+    /// The main job on built-in data: shapes and example meshes through the whole pipeline.
+    Demo(commands::demo::Args),
+    /// Benchmarks (numbers for the notes; not tests).
+    #[command(subcommand)]
+    Bench(commands::bench::Bench),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse(); // usage errors exit with 2
+    let result = match cli.command {
+        Command::Inspect(a) => commands::inspect::run(a),
+        Command::Tokenize(a) => commands::tokenize::run(a),
+        Command::Detokenize(a) => commands::detokenize::run(a),
+        Command::Sample(a) => commands::sample::run(a),
+        Command::Metrics(a) => commands::metrics::run(a),
+        Command::Shapes(a) => commands::shapes::run(a),
+        Command::Render(a) => commands::render::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+        Command::Info(a) => commands::info::run(a),
+        Command::Bench(b) => commands::bench::run(b),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

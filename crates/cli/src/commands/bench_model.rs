@@ -1,0 +1,136 @@
+//! `tssr bench model`: the network's speed at N faces, with the machine's matmul peak measured in the
+//! same run, so achieved GFLOP/s can be read against it.
+
+use std::collections::HashMap;
+
+use anyhow::Result;
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use rand::SeedableRng;
+use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
+use tssr_model::diffusion::optim::{AdamW, AdamWConfig};
+use tssr_model::diffusion::{train_step, Batch, TrainOptions};
+use tssr_model::encoder::Task;
+use tssr_model::network::{LevelInputs, TssrNet};
+use tssr_model::{flops, params};
+
+use super::bench::{dense_sphere, median_s, peak_rss_mib};
+use super::info::resolve_config;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A preset or config file.
+    #[arg(long, default_value = "tiny")]
+    config: String,
+    /// Face counts (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "100,500,2000")]
+    faces: Vec<usize>,
+    #[arg(long, default_value_t = 2)]
+    batch: usize,
+    /// Timed repeats (the median is reported), after one warm-up.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Only the forward passes (no training step).
+    #[arg(long)]
+    forward_only: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+/// GFLOP/s of a square f32 matmul with candle on this machine (median of 5).
+fn matmul_peak(n: usize) -> Result<f64> {
+    let a = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
+    let b = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
+    let _ = a.matmul(&b)?;
+    let t = median_s(5, || {
+        std::hint::black_box(a.matmul(&b).expect("matmul"));
+    });
+    Ok(2.0 * (n as f64).powi(3) / t / 1e9)
+}
+
+/// `batch` items of exactly `faces` faces (prefixes of a dense sphere's token sequence) with points.
+fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize) -> Result<Batch> {
+    let vocab = Vocab::new(cfg.bins)?;
+    let rings = ((faces as f64 / 4.0).sqrt().ceil() as u32 + 2).max(4);
+    let mesh = dense_sphere(rings, 2 * rings, 0.05);
+    let t = tokenize(&mesh, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true })?;
+    anyhow::ensure!(t.tokens.num_faces() >= faces, "bench mesh too small for {faces} faces");
+    let seq = TokenSeq::new(t.tokens.as_slice()[..9 * faces].to_vec())?;
+    let cloud = sample_surface(&mesh, cfg.points, 0)?;
+    let items: Vec<(&TokenSeq, &tssr_mesh::PointCloud)> = (0..batch).map(|_| (&seq, &cloud)).collect();
+    Ok(Batch::new(&items, vocab, &Device::Cpu)?)
+}
+
+/// The sampler's work per step, without gradients: encoder, sculptor, argmax fill, refiner with φ.
+fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
+    let dev = Device::Cpu;
+    let (b, s) = (batch.b, batch.s);
+    let mask = net.config().bins;
+    let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
+    let t = Tensor::full(0.5f32, b, &dev)?;
+    let levels = LevelInputs::new(net.config(), s, batch.valid_mask(&dev)?.as_ref(), &dev)?;
+    let lat = net.context.encoder.forward(&batch.points)?;
+    let ctx = net.context_tokens(&lat, &t, Task::Sculptor)?;
+    let xm = Tensor::from_vec(x, (b, s), &dev)?;
+    let l_m = net.forward(&xm, &levels, &ctx, false)?.logits;
+    let y = l_m.argmax(2)?;
+    let ctx = net.context_tokens(&lat, &t, Task::Refiner)?;
+    let o = net.forward(&y, &levels, &ctx, true)?;
+    std::hint::black_box(o.logits.argmax(2)?);
+    Ok(())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let cfg = resolve_config(&a.config)?;
+    anyhow::ensure!(a.batch > 0 && a.repeats > 0, "--batch and --repeats must be at least 1");
+    let counts = params::parameter_counts(&cfg)?;
+    let peak = matmul_peak(1024)?;
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    let train_net = TssrNet::new(&cfg, VarBuilder::from_varmap(&varmap, DType::F32, &dev))?;
+    // The inference copy: plain tensors, so no autograd graph is kept alive.
+    let tensors: HashMap<String, Tensor> =
+        varmap.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().detach())).collect();
+    let infer_net = TssrNet::new(&cfg, VarBuilder::from_tensors(tensors, DType::F32, &dev))?;
+    let mut opt = AdamW::new(&varmap, AdamWConfig::default())?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+
+    let mut runs = Vec::new();
+    for &n in &a.faces {
+        let batch = make_batch(&cfg, n, a.batch)?;
+        let s = batch.s;
+        forward_passes(&infer_net, &batch)?;
+        let fwd = median_s(a.repeats, || forward_passes(&infer_net, &batch).expect("forward"));
+        let fwd_flops = flops::sampling_step(&cfg, s, a.batch);
+        let mut run = serde_json::json!({
+            "faces": n, "batch": a.batch, "tokens": s,
+            "forward_ms": fwd * 1e3, "forward_gflops": fwd_flops / fwd / 1e9, "forward_peak_ratio": fwd_flops / fwd / 1e9 / peak,
+        });
+        if !a.forward_only {
+            let opts = TrainOptions::default();
+            train_step(&train_net, &batch, &mut opt, &opts, &mut rng)?;
+            let step = median_s(a.repeats, || {
+                train_step(&train_net, &batch, &mut opt, &opts, &mut rng).expect("train step");
+            });
+            let tf = flops::train_step(&cfg, s, a.batch);
+            run["train_step_ms"] = (step * 1e3).into();
+            run["train_gflops"] = (tf / step / 1e9).into();
+            run["train_peak_ratio"] = (tf / step / 1e9 / peak).into();
+        }
+        run["peak_rss_mib"] = peak_rss_mib().into();
+        if !a.json {
+            eprintln!("{run}");
+        }
+        runs.push(run);
+    }
+    let report = serde_json::json!({
+        "config": cfg.name, "params": counts, "threads": rayon::current_num_threads(),
+        "matmul_peak_gflops": peak, "runs": runs, "peak_rss_mib": peak_rss_mib(),
+    });
+    if a.json {
+        return super::print_json(&report);
+    }
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(())
+}

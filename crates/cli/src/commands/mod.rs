@@ -1,0 +1,26 @@
+pub mod bench;
+pub mod bench_model;
+pub mod demo;
+pub mod detokenize;
+pub mod info;
+pub mod inspect;
+pub mod metrics;
+pub mod render;
+pub mod sample;
+pub mod shapes;
+pub mod tokenize;
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+/// Print `value` as pretty JSON on stdout.
+pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}
+
+/// Create `dir` (and parents) with a clear error.
+pub fn create_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create directory", dir.display()))
+}

@@ -1,0 +1,133 @@
+//! The CLI contract: outputs, JSON keys, exit codes (0 ok, 1 runtime error, 2 usage error), clear
+//! errors naming the file, and no output file written on failure.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tssr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tssr")).args(args).output().expect("run tssr")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A closed tetrahedron as an OBJ file (y up).
+fn tetra_obj(dir: &Path) -> PathBuf {
+    let p = dir.join("tetra.obj");
+    std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n").unwrap();
+    p
+}
+
+#[test]
+fn inspect_json_has_the_contract_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tssr(&["inspect", s(&tetra_obj(dir.path())), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in
+        ["faces", "vertices", "components", "boundary_edges", "non_manifold_edges", "degenerate_faces", "watertight"]
+    {
+        assert!(v.get(k).is_some(), "missing key {k}: {v}");
+    }
+    assert_eq!(v["faces"], 4);
+    assert_eq!(v["watertight"], true);
+}
+
+#[test]
+fn tokenize_detokenize_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let t1 = d.join("t1.txt");
+    let o = tssr(&["tokenize", s(&tetra_obj(d)), "--bins", "64", "--out", s(&t1)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&t1).unwrap();
+    assert_eq!(text.lines().count(), 4);
+    assert!(text.lines().all(|l| l.split_whitespace().count() == 9));
+
+    let m = d.join("m.obj");
+    assert!(tssr(&["detokenize", s(&t1), "--bins", "64", "--out", s(&m)]).status.success());
+    let t2 = d.join("t2.txt");
+    let o = tssr(&["tokenize", s(&m), "--bins", "64", "--up", "z", "--no-normalize", "--out", s(&t2)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(text, std::fs::read_to_string(&t2).unwrap());
+}
+
+#[test]
+fn bad_inputs_fail_cleanly_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let nan = d.join("nan.obj");
+    std::fs::write(&nan, "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let empty = d.join("empty.obj");
+    std::fs::write(&empty, "").unwrap();
+    let png = d.join("image.stl");
+    std::fs::write(&png, b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR").unwrap();
+    let tetra = tetra_obj(d);
+    let out = d.join("out.txt");
+    let cases: Vec<(Vec<&str>, &Path)> = vec![
+        (vec!["tokenize", s(&nan), "--bins", "64", "--out", s(&out)], &nan),
+        (vec!["tokenize", s(&empty), "--bins", "64", "--out", s(&out)], &empty),
+        (vec!["tokenize", s(&png), "--bins", "64", "--out", s(&out)], &png),
+        (vec!["tokenize", s(&tetra), "--bins", "64", "--max-faces", "3", "--out", s(&out)], &tetra),
+    ];
+    for (args, culprit) in cases {
+        let o = tssr(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(s(culprit)), "the error must name the file: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+        assert!(!out.exists(), "{args:?} wrote an output");
+    }
+    let o = tssr(&["tokenize", s(&tetra), "--bins", "1", "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(1), "bad bin count: {}", stderr(&o));
+    assert!(!out.exists());
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    assert_eq!(tssr(&["tokenize", "x.obj"]).status.code(), Some(2));
+    assert_eq!(tssr(&["no-such-command"]).status.code(), Some(2));
+    assert_eq!(tssr(&["sample", "x.obj", "--points", "many", "--out", "p.ply"]).status.code(), Some(2));
+}
+
+#[test]
+fn metrics_of_identical_meshes_are_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = tetra_obj(dir.path());
+    let o = tssr(&["metrics", s(&m), s(&m), "--points", "2000", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["hd"].as_f64().unwrap() < 1e-9 && v["cd_l1"].as_f64().unwrap() < 1e-9);
+    assert_eq!(v["f1"], 1.0);
+    assert!((v["nc"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    assert!(v.get("cd_l2").is_some());
+}
+
+#[test]
+fn sample_shapes_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let shapes = d.join("shapes");
+    let o = tssr(&["shapes", "--count", "3", "--seed", "5", "--out", s(&shapes)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let objs: Vec<_> = std::fs::read_dir(&shapes)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "obj"))
+        .collect();
+    assert_eq!(objs.len(), 3);
+    assert!(shapes.join("manifest.json").exists());
+
+    let pts = d.join("p.ply");
+    let o = tssr(&["sample", s(&objs[0]), "--points", "500", "--fps", "--out", s(&pts)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let png = d.join("r.png");
+    let o = tssr(&["render", s(&objs[0]), "--points", s(&pts), "--wire", "--views", "2", "--out", s(&png)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+}

@@ -1,0 +1,176 @@
+//! Attention layers, the hourglass block and a level stack (method.md §3).
+
+use candle_core::{Module, Tensor};
+use candle_nn::{Linear, VarBuilder};
+
+use crate::attention::{attention, AttnSpec, Window};
+use crate::config::Config;
+use crate::error::Result;
+use crate::layers::{RmsNorm, SwiGlu};
+use crate::rope::RopeTable;
+
+/// One side of an attention: the sequence's rotary table and key-padding mask (`[B, S]` u8, 1 = real).
+#[derive(Clone, Copy)]
+pub struct Side<'a> {
+    pub rope: Option<&'a RopeTable>,
+    pub mask: Option<&'a Tensor>,
+}
+
+/// `[B, S, H·hd]` → `[B, H, S, hd]` (contiguous).
+fn split_heads(x: &Tensor, heads: usize) -> Result<Tensor> {
+    let (b, s, d) = x.dims3()?;
+    Ok(x.reshape((b, s, heads, d / heads))?.transpose(1, 2)?.contiguous()?)
+}
+
+/// `[B, H, S, hd]` → `[B, S, H·hd]`.
+fn merge_heads(x: &Tensor) -> Result<Tensor> {
+    let (b, h, s, hd) = x.dims4()?;
+    Ok(x.transpose(1, 2)?.reshape((b, s, h * hd))?)
+}
+
+/// Multi-head attention with optional RMS qk-norm; queries from `x`, keys and values from `mem`
+/// (`mem = x` for self-attention). Rotary positions are applied after the qk-norm.
+#[derive(Clone, Debug)]
+pub struct Attention {
+    q: Linear,
+    kv: Linear,
+    out: Linear,
+    q_norm: Option<RmsNorm>,
+    k_norm: Option<RmsNorm>,
+    heads: usize,
+    scale: f64,
+}
+
+impl Attention {
+    pub fn new(d: usize, d_mem: usize, heads: usize, qk_norm: bool, eps: f64, vb: VarBuilder) -> Result<Attention> {
+        let hd = d / heads;
+        let (q_norm, k_norm) = if qk_norm {
+            (Some(RmsNorm::new(hd, eps, vb.pp("q_norm"))?), Some(RmsNorm::new(hd, eps, vb.pp("k_norm"))?))
+        } else {
+            (None, None)
+        };
+        Ok(Attention {
+            q: candle_nn::linear_no_bias(d, d, vb.pp("q"))?,
+            kv: candle_nn::linear_no_bias(d_mem, 2 * d, vb.pp("kv"))?,
+            out: candle_nn::linear_no_bias(d, d, vb.pp("out"))?,
+            q_norm,
+            k_norm,
+            heads,
+            scale: 1.0 / (hd as f64).sqrt(),
+        })
+    }
+
+    /// x `[B, Sq, d]`, mem `[B, Sk, d_mem]` → `[B, Sq, d]`.
+    pub fn forward(&self, x: &Tensor, mem: &Tensor, qs: Side, ks: Side, window: Option<Window>) -> Result<Tensor> {
+        let d = self.q.weight().dims()[0];
+        let mut q = split_heads(&self.q.forward(x)?, self.heads)?; // [B, H, Sq, hd]
+        let kv = self.kv.forward(mem)?; // [B, Sk, 2d]
+        let mut k = split_heads(&kv.narrow(2, 0, d)?, self.heads)?; // [B, H, Sk, hd]
+        let v = split_heads(&kv.narrow(2, d, d)?, self.heads)?;
+        if let (Some(qn), Some(kn)) = (&self.q_norm, &self.k_norm) {
+            q = qn.forward(&q)?;
+            k = kn.forward(&k)?;
+        }
+        if let Some(r) = qs.rope {
+            q = r.apply(&q)?.contiguous()?;
+        }
+        if let Some(r) = ks.rope {
+            k = r.apply(&k)?.contiguous()?;
+        }
+        let y = attention(&q, &k, &v, &AttnSpec { key_mask: ks.mask, window, scale: self.scale })?;
+        Ok(self.out.forward(&merge_heads(&y)?)?)
+    }
+}
+
+/// What a block attends to besides itself: the neighbouring level (level cross-attention) and the context.
+pub struct Memory<'a> {
+    /// The level this block's level cross-attention reads, with its positions and padding.
+    pub level: Option<(&'a Tensor, Side<'a>)>,
+    /// Window (in faces) of the level cross-attention, with the two sides' positions per face.
+    pub level_window: Option<Window>,
+    /// Point-cloud latents + time + flag tokens `[B, L + 2, d_ctx]`.
+    pub context: &'a Tensor,
+}
+
+impl<'a> Memory<'a> {
+    pub fn new(level: Option<(&'a Tensor, Side<'a>)>, level_window: Option<Window>, context: &'a Tensor) -> Memory<'a> {
+        Memory { level, level_window, context }
+    }
+}
+
+/// Pre-RMSNorm residual block: self-attention, level cross-attention, [condition cross-attention], SwiGLU.
+#[derive(Clone, Debug)]
+pub struct Block {
+    n1: RmsNorm,
+    attn: Attention,
+    level: Option<(RmsNorm, Attention)>,
+    cond: Option<(RmsNorm, Attention)>,
+    n4: RmsNorm,
+    ffn: SwiGlu,
+}
+
+impl Block {
+    pub fn new(cfg: &Config, with_condition: bool, vb: VarBuilder) -> Result<Block> {
+        let (d, h, eps) = (cfg.d_model, cfg.heads, cfg.norm_eps);
+        let level = if cfg.level_cross_attention {
+            Some((RmsNorm::new(d, eps, vb.pp("n2"))?, Attention::new(d, d, h, true, eps, vb.pp("level"))?))
+        } else {
+            None
+        };
+        let cond = if with_condition {
+            Some((RmsNorm::new(d, eps, vb.pp("n3"))?, Attention::new(d, cfg.ctx_dim, h, true, eps, vb.pp("cond"))?))
+        } else {
+            None
+        };
+        Ok(Block {
+            n1: RmsNorm::new(d, eps, vb.pp("n1"))?,
+            attn: Attention::new(d, d, h, true, eps, vb.pp("attn"))?,
+            level,
+            cond,
+            n4: RmsNorm::new(d, eps, vb.pp("n4"))?,
+            ffn: SwiGlu::new(d, cfg.ffn_hidden(), vb.pp("ffn"))?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor, me: Side, window: Option<Window>, mem: &Memory) -> Result<Tensor> {
+        // (1) bidirectional self-attention, qk-norm then multi-level RoPE
+        let h = self.n1.forward(x)?;
+        let mut x = (x + self.attn.forward(&h, &h, me, me, window)?)?;
+        // (2) level cross-attention to the neighbouring level
+        if let (Some((n, a)), Some((m, ms))) = (&self.level, mem.level) {
+            x = (&x + a.forward(&n.forward(&x)?, m, me, ms, mem.level_window)?)?;
+        }
+        // (3) condition cross-attention: the context is a set (no positions, no padding)
+        if let Some((n, a)) = &self.cond {
+            let none = Side { rope: None, mask: None };
+            x = (&x + a.forward(&n.forward(&x)?, mem.context, none, none, None)?)?;
+        }
+        // (4) SwiGLU feed-forward
+        Ok((&x + self.ffn.forward(&self.n4.forward(&x)?)?)?)
+    }
+}
+
+/// The blocks of one hourglass stage, ending with RMSNorm.
+#[derive(Clone, Debug)]
+pub struct Stack {
+    blocks: Vec<Block>,
+    norm: RmsNorm,
+}
+
+impl Stack {
+    /// `n` blocks whose global indices start at `first` (for the condition interval).
+    pub fn new(cfg: &Config, n: usize, first: usize, vb: VarBuilder) -> Result<Stack> {
+        let blocks = (0..n)
+            .map(|i| Block::new(cfg, cfg.has_condition(first + i), vb.pp(format!("blocks.{i}"))))
+            .collect::<Result<_>>()?;
+        Ok(Stack { blocks, norm: RmsNorm::new(cfg.d_model, cfg.norm_eps, vb.pp("norm"))? })
+    }
+
+    pub fn forward(&self, x: &Tensor, me: Side, window: Option<Window>, mem: &Memory) -> Result<Tensor> {
+        let mut x = x.clone();
+        for b in &self.blocks {
+            x = b.forward(&x, me, window, mem)?;
+        }
+        Ok(self.norm.forward(&x)?)
+    }
+}

@@ -1,0 +1,238 @@
+//! Checkpoints: safetensors with the config in the metadata. Loading checks names, shapes and the
+//! config against the network the config builds, and says exactly what does not match.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::VarMap;
+
+use crate::config::Config;
+use crate::error::{ModelError, Result};
+use crate::params::parameter_shapes;
+
+/// Metadata key of the format marker.
+const FORMAT_KEY: &str = "format";
+const FORMAT: &str = "tssr-checkpoint-v1";
+const CONFIG_KEY: &str = "config";
+
+/// What a checkpoint file holds, read from its header only.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CheckpointInfo {
+    pub config: Config,
+    /// Other metadata (e.g. the training step), as stored.
+    pub metadata: BTreeMap<String, String>,
+    pub tensors: usize,
+    pub parameters: usize,
+    pub bytes: u64,
+}
+
+fn err(path: &Path, problem: impl Into<String>) -> ModelError {
+    ModelError::Checkpoint { path: path.display().to_string(), problem: problem.into() }
+}
+
+/// Save `vars` (a model's weights, plus any extra tensors such as optimizer state) with `cfg` and
+/// `metadata`, atomically.
+pub fn save(
+    path: &Path,
+    cfg: &Config,
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: &BTreeMap<String, String>,
+) -> Result<()> {
+    let mut info: HashMap<String, String> = metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    info.insert(FORMAT_KEY.into(), FORMAT.into());
+    info.insert(CONFIG_KEY.into(), serde_json::to_string(cfg).map_err(|e| err(path, e.to_string()))?);
+    let contiguous: Vec<(String, Tensor)> =
+        tensors.iter().map(|(k, t)| Ok((k.clone(), t.contiguous()?))).collect::<candle_core::Result<_>>()?;
+    let bytes = safetensors::serialize(contiguous.iter().map(|(k, t)| (k.as_str(), t)), Some(info))
+        .map_err(|e| err(path, format!("cannot serialise: {e}")))?;
+    tssr_mesh::atomic::write_bytes_atomic(path, &bytes).map_err(|e| err(path, format!("cannot write: {e}")))
+}
+
+/// The model's weights of a varmap, by name.
+pub fn varmap_tensors(vm: &VarMap) -> BTreeMap<String, Tensor> {
+    let data = vm.data().lock().expect("varmap lock");
+    data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect()
+}
+
+fn read_header(path: &Path, bytes: &[u8]) -> Result<(Config, BTreeMap<String, String>)> {
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes)
+        .map_err(|e| err(path, format!("not a safetensors file ({e})")))?;
+    let mut md: BTreeMap<String, String> = meta.metadata().clone().unwrap_or_default().into_iter().collect();
+    match md.remove(FORMAT_KEY).as_deref() {
+        Some(FORMAT) => {}
+        Some(other) => return Err(err(path, format!("unknown checkpoint format {other:?} (expected {FORMAT})"))),
+        None => return Err(err(path, "a safetensors file, but not a tssr checkpoint (no format metadata)")),
+    }
+    let cfg_json = md.remove(CONFIG_KEY).ok_or_else(|| err(path, "no config in the metadata"))?;
+    let cfg = Config::from_str_any(&cfg_json).map_err(|e| err(path, format!("stored config: {e}")))?;
+    Ok((cfg, md))
+}
+
+/// Describe a checkpoint without loading its tensors.
+pub fn describe(path: &Path) -> Result<CheckpointInfo> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    let (config, metadata) = read_header(path, &bytes)?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| err(path, format!("corrupt: {e}")))?;
+    let parameters = st.tensors().iter().map(|(_, v)| v.shape().iter().product::<usize>()).sum();
+    Ok(CheckpointInfo { config, metadata, tensors: st.len(), parameters, bytes: bytes.len() as u64 })
+}
+
+/// A loaded checkpoint: its config, the model's weights as a [`VarMap`], the other tensors
+/// (names not in the model, e.g. optimizer state) and the metadata.
+pub struct Loaded {
+    pub config: Config,
+    pub varmap: VarMap,
+    pub extra: BTreeMap<String, Tensor>,
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// Load a checkpoint, checking every model weight's name and shape against what its config builds.
+/// Tensors whose names start with one of `extra_prefixes` are returned in [`Loaded::extra`].
+pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loaded> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    let (config, metadata) = read_header(path, &bytes)?;
+    let tensors =
+        candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| err(path, format!("corrupt: {e}")))?;
+    let expected = parameter_shapes(&config)?;
+
+    let mut problems = Vec::new();
+    for (name, shape) in &expected {
+        match tensors.get(name) {
+            None => problems.push(format!("missing {name} {shape:?}")),
+            Some(t) if t.dims() != shape.as_slice() => {
+                problems.push(format!("{name} has shape {:?}, the config needs {shape:?}", t.dims()))
+            }
+            Some(t) if t.dtype() != DType::F32 => problems.push(format!("{name} is {:?}, expected f32", t.dtype())),
+            _ => {}
+        }
+    }
+    let mut extra = BTreeMap::new();
+    for (name, t) in &tensors {
+        if expected.contains_key(name) {
+            continue;
+        }
+        if extra_prefixes.iter().any(|p| name.starts_with(p)) {
+            extra.insert(name.clone(), t.clone());
+        } else {
+            problems.push(format!("unexpected tensor {name} {:?}", t.dims()));
+        }
+    }
+    if !problems.is_empty() {
+        let n = problems.len();
+        problems.truncate(12);
+        let more = if n > 12 { format!(" (and {} more)", n - 12) } else { String::new() };
+        return Err(err(path, format!("does not match its config: {}{more}", problems.join("; "))));
+    }
+    let varmap = VarMap::new();
+    {
+        let mut data = varmap.data().lock().expect("varmap lock");
+        for name in expected.keys() {
+            data.insert(name.clone(), Var::from_tensor(&tensors[name])?);
+        }
+    }
+    Ok(Loaded { config, varmap, extra, metadata })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::TssrNet;
+    use candle_nn::VarBuilder;
+
+    fn tiny() -> Config {
+        Config {
+            d_model: 32,
+            heads: 2,
+            depth: [2, 2, 2],
+            ctx_dim: 32,
+            latents: 4,
+            points: 16,
+            encoder_layers: 1,
+            ..Config::tiny()
+        }
+    }
+
+    fn saved(dir: &Path) -> (std::path::PathBuf, VarMap) {
+        let vm = VarMap::new();
+        TssrNet::new(&tiny(), VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+        let p = dir.join("m.safetensors");
+        let md = BTreeMap::from([("step".to_string(), "7".to_string())]);
+        save(&p, &tiny(), &varmap_tensors(&vm), &md).unwrap();
+        (p, vm)
+    }
+
+    #[test]
+    fn round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let (p, vm) = saved(dir.path());
+        let l = load(&p, &Device::Cpu, &[]).unwrap();
+        assert_eq!(l.config, tiny());
+        assert_eq!(l.metadata["step"], "7");
+        for (k, t) in varmap_tensors(&vm) {
+            let u = &varmap_tensors(&l.varmap)[&k];
+            let diff: f32 = (t - u).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
+            assert_eq!(diff, 0.0, "{k}");
+        }
+        let info = describe(&p).unwrap();
+        assert_eq!(info.tensors, vm.all_vars().len());
+    }
+
+    #[test]
+    fn mismatches_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, vm) = saved(dir.path());
+        // A checkpoint whose config says a wider model: every shape mismatches.
+        let mut tensors = varmap_tensors(&vm);
+        let wide = Config { d_model: 64, ctx_dim: 64, ..tiny() };
+        let q = dir.path().join("wide.safetensors");
+        save(&q, &wide, &tensors, &BTreeMap::new()).unwrap();
+        let e = load(&q, &Device::Cpu, &[]).err().unwrap().to_string();
+        assert!(e.contains("wide.safetensors") && e.contains("the config needs"), "{e}");
+        // Missing and unexpected names.
+        let (k, t) = tensors.pop_first().unwrap();
+        tensors.insert("bogus.weight".into(), t);
+        let r = dir.path().join("renamed.safetensors");
+        save(&r, &tiny(), &tensors, &BTreeMap::new()).unwrap();
+        let e = load(&r, &Device::Cpu, &[]).err().unwrap().to_string();
+        assert!(e.contains(&format!("missing {k}")) && e.contains("unexpected tensor bogus.weight"), "{e}");
+    }
+
+    #[test]
+    fn extra_tensors_under_a_prefix_are_returned() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, vm) = saved(dir.path());
+        let mut tensors = varmap_tensors(&vm);
+        tensors.insert("optim.m.x".into(), Tensor::ones(3, DType::F32, &Device::Cpu).unwrap());
+        let p = dir.path().join("with_optim.safetensors");
+        save(&p, &tiny(), &tensors, &BTreeMap::new()).unwrap();
+        assert!(load(&p, &Device::Cpu, &[]).is_err(), "unexpected without the prefix");
+        let l = load(&p, &Device::Cpu, &["optim."]).unwrap();
+        assert_eq!(l.extra.keys().collect::<Vec<_>>(), ["optim.m.x"]);
+    }
+
+    #[test]
+    fn corrupt_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (p, _) = saved(dir.path());
+        let bytes = std::fs::read(&p).unwrap();
+        let cases: [(&str, Vec<u8>); 3] = [
+            ("garbage", b"hello world, not a checkpoint".to_vec()),
+            ("truncated", bytes[..bytes.len() / 2].to_vec()),
+            ("empty", Vec::new()),
+        ];
+        for (name, b) in cases {
+            let q = dir.path().join(name);
+            std::fs::write(&q, b).unwrap();
+            let e = load(&q, &Device::Cpu, &[]).err().expect(name).to_string();
+            assert!(e.contains(name), "{e}");
+        }
+        let plain = dir.path().join("plain.safetensors");
+        candle_core::safetensors::save(
+            &HashMap::from([("x", Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap())]),
+            &plain,
+        )
+        .unwrap();
+        assert!(load(&plain, &Device::Cpu, &[]).err().unwrap().to_string().contains("not a tssr checkpoint"));
+    }
+}

@@ -1,0 +1,232 @@
+//! Every hyper-parameter of the network (method.md §3), with presets as data.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+
+/// Position encoding of the hourglass levels (an ablation switch).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RopeKind {
+    /// (face, vertex, coordinate) indices on three head-dim chunks (§3), 1-D at the face level.
+    MultiLevel,
+    /// Plain 1-D RoPE over each level's own sequence index.
+    OneD,
+}
+
+/// Local attention windows per level, in faces: a query in face f sees keys in faces [f − w, f + w].
+/// `None` is full attention.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Windows {
+    pub token: Option<usize>,
+    pub vertex: Option<usize>,
+    pub face: Option<usize>,
+}
+
+/// The network's configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Preset name this config came from (informational).
+    #[serde(default)]
+    pub name: String,
+    /// V: quantisation bins per axis; the vocabulary is V + 4 ids and the head predicts V classes.
+    pub bins: u32,
+    /// d: width of the hourglass.
+    pub d_model: usize,
+    pub heads: usize,
+    /// [a, b, c]: a/2 token blocks down and up, b/2 vertex blocks down and up, c face blocks.
+    pub depth: [usize; 3],
+    /// Condition cross-attention in blocks whose global index (execution order) is a multiple of this.
+    pub condition_interval: usize,
+    /// Width of the point-cloud context (d_ctx).
+    pub ctx_dim: usize,
+    /// L: learned Perceiver queries.
+    pub latents: usize,
+    /// P: input points (with normals).
+    pub points: usize,
+    /// Self-attention layers of the point encoder after its cross-attention layer.
+    pub encoder_layers: usize,
+    pub fourier_octaves: usize,
+    pub rope: RopeKind,
+    pub rope_theta: f64,
+    /// Level cross-attention (TSSR's addition; an ablation switch).
+    pub level_cross_attention: bool,
+    pub windows: Windows,
+    /// Largest face count the model is trained and sampled for.
+    pub max_faces: usize,
+    pub norm_eps: f64,
+}
+
+impl Config {
+    /// Trains on a 2-core CPU: V = 128, a few million parameters, up to ~300 faces.
+    pub fn tiny() -> Config {
+        Config {
+            name: "tiny".into(),
+            bins: 128,
+            d_model: 128,
+            heads: 4,
+            depth: [2, 4, 4],
+            condition_interval: 4,
+            ctx_dim: 128,
+            latents: 64,
+            points: 2048,
+            encoder_layers: 2,
+            fourier_octaves: 8,
+            rope: RopeKind::MultiLevel,
+            rope_theta: 10_000.0,
+            level_cross_attention: true,
+            windows: Windows { token: Some(8), vertex: Some(16), face: None },
+            max_faces: 300,
+            norm_eps: 1e-6,
+        }
+    }
+
+    /// A mid-size model for a GPU or a long CPU run.
+    pub fn small() -> Config {
+        Config {
+            name: "small".into(),
+            bins: 256,
+            d_model: 384,
+            heads: 6,
+            depth: [2, 6, 6],
+            ctx_dim: 384,
+            latents: 128,
+            points: 4096,
+            windows: Windows { token: Some(16), vertex: Some(32), face: None },
+            max_faces: 1000,
+            ..Config::tiny()
+        }
+    }
+
+    /// The paper's scale (about 2 × 10⁹ parameters).
+    pub fn paper() -> Config {
+        Config {
+            name: "paper".into(),
+            bins: 1024,
+            d_model: 2048,
+            heads: 16,
+            depth: [4, 10, 10],
+            ctx_dim: 768,
+            latents: 256,
+            points: 49_152,
+            encoder_layers: 4,
+            windows: Windows::default(),
+            max_faces: 10_000,
+            ..Config::tiny()
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Option<Config> {
+        match name {
+            "tiny" => Some(Config::tiny()),
+            "small" => Some(Config::small()),
+            "paper" => Some(Config::paper()),
+            _ => None,
+        }
+    }
+
+    pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
+
+    /// Parse JSON or TOML (by content: JSON starts with `{`).
+    pub fn from_str_any(text: &str) -> Result<Config> {
+        let cfg: Config = if text.trim_start().starts_with('{') {
+            serde_json::from_str(text).map_err(|e| ModelError::Config(e.to_string()))?
+        } else {
+            toml::from_str(text).map_err(|e| ModelError::Config(e.to_string()))?
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Head size d / heads.
+    pub fn head_dim(&self) -> usize {
+        self.d_model / self.heads
+    }
+
+    /// SwiGLU hidden width: 4d rounded up to a multiple of 64.
+    pub fn ffn_hidden(&self) -> usize {
+        (4 * self.d_model).div_ceil(64) * 64
+    }
+
+    /// SwiGLU hidden width of the point encoder: 4·d_ctx rounded up to a multiple of 64.
+    pub fn ctx_ffn_hidden(&self) -> usize {
+        (4 * self.ctx_dim).div_ceil(64) * 64
+    }
+
+    /// Blocks per stack in execution order: token-down, vertex-down, face, vertex-up, token-up.
+    pub fn stack_sizes(&self) -> [usize; 5] {
+        let [a, b, c] = self.depth;
+        [a / 2, b / 2, c, b / 2, a / 2]
+    }
+
+    /// Whether the block with global index `i` has condition cross-attention.
+    pub fn has_condition(&self, i: usize) -> bool {
+        i % self.condition_interval == 0
+    }
+
+    /// Check the invariants the network relies on.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(ModelError::Config(m));
+        if !(2..=65_536).contains(&self.bins) {
+            return bad(format!("bins must be in 2..=65536, got {}", self.bins));
+        }
+        if self.heads == 0 || self.d_model % self.heads != 0 {
+            return bad(format!("d_model ({}) must be a multiple of heads ({})", self.d_model, self.heads));
+        }
+        if self.head_dim() % 2 != 0 || self.head_dim() < 6 {
+            return bad(format!("the head size d_model/heads = {} must be even and at least 6", self.head_dim()));
+        }
+        if self.ctx_dim % self.heads != 0 {
+            return bad(format!("ctx_dim ({}) must be a multiple of heads ({})", self.ctx_dim, self.heads));
+        }
+        if self.depth[0] % 2 != 0 || self.depth[1] % 2 != 0 {
+            return bad(format!("depth a and b must be even, got {:?}", self.depth));
+        }
+        if self.condition_interval == 0 {
+            return bad("condition_interval must be at least 1".into());
+        }
+        if self.latents == 0 || self.points == 0 || self.max_faces == 0 {
+            return bad("latents, points and max_faces must be at least 1".into());
+        }
+        if self.d_model < 4 {
+            return bad("d_model must be at least 4 (the classifier has widths d/2 and d/4)".into());
+        }
+        if self.norm_eps.is_nan() || self.norm_eps <= 0.0 || self.rope_theta.is_nan() || self.rope_theta <= 1.0 {
+            return bad("norm_eps must be > 0 and rope_theta > 1".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_round_trip() {
+        for name in Config::PRESETS {
+            let c = Config::preset(name).unwrap();
+            c.validate().unwrap();
+            let json = serde_json::to_string(&c).unwrap();
+            assert_eq!(Config::from_str_any(&json).unwrap(), c);
+            let toml = toml::to_string(&c).unwrap();
+            assert_eq!(Config::from_str_any(&toml).unwrap(), c);
+        }
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let mut c = Config::tiny();
+        c.heads = 3;
+        assert!(c.validate().is_err());
+        let mut c = Config::tiny();
+        c.depth = [3, 4, 4];
+        assert!(c.validate().is_err());
+        assert!(Config::from_str_any("{\"bins\": 12}").is_err());
+        let mut json: serde_json::Value = serde_json::to_value(Config::tiny()).unwrap();
+        json["no_such_key"] = 1.into();
+        assert!(Config::from_str_any(&json.to_string()).unwrap_err().to_string().contains("no_such_key"));
+    }
+}

@@ -1,0 +1,11 @@
+//! Discrete diffusion on mesh tokens: the forward noise (method.md §2), the batch layout, the losses
+//! and the decoupled training step (§4, Algorithm 1).
+
+pub mod batch;
+pub mod losses;
+pub mod noise;
+pub mod optim;
+pub mod train_step;
+
+pub use batch::Batch;
+pub use train_step::{train_step, StepLosses, TrainOptions};

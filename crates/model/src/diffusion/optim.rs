@@ -1,0 +1,121 @@
+//! AdamW with a linear warm-up and global-norm gradient clipping (method.md §4.7), with state that a
+//! checkpoint can hold, so a resumed run continues exactly.
+
+use std::collections::BTreeMap;
+
+use candle_core::backprop::GradStore;
+use candle_core::{Tensor, Var};
+use candle_nn::VarMap;
+
+use crate::error::{ModelError, Result};
+
+/// Optimiser settings.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamWConfig {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    pub weight_decay: f64,
+    /// Linear warm-up steps: lr · min(1, (step + 1) / warmup).
+    pub warmup: u64,
+    /// Global gradient-norm clip.
+    pub clip: f64,
+}
+
+impl Default for AdamWConfig {
+    fn default() -> Self {
+        AdamWConfig { lr: 1e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.01, warmup: 1000, clip: 1.0 }
+    }
+}
+
+/// AdamW over the variables of a [`VarMap`] (in name order, so runs are reproducible).
+pub struct AdamW {
+    cfg: AdamWConfig,
+    names: Vec<String>,
+    vars: Vec<Var>,
+    m: Vec<Var>,
+    v: Vec<Var>,
+    step: u64,
+}
+
+impl AdamW {
+    pub fn new(varmap: &VarMap, cfg: AdamWConfig) -> Result<AdamW> {
+        let data = varmap.data().lock().expect("varmap lock");
+        let mut named: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let zeros = |v: &Var| -> Result<Var> { Ok(Var::zeros(v.shape(), v.dtype(), v.device())?) };
+        let m = named.iter().map(|(_, v)| zeros(v)).collect::<Result<_>>()?;
+        let vv = named.iter().map(|(_, v)| zeros(v)).collect::<Result<_>>()?;
+        let (names, vars) = named.into_iter().unzip();
+        Ok(AdamW { cfg, names, vars, m, v: vv, step: 0 })
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// The learning rate of the next step.
+    pub fn lr(&self) -> f64 {
+        let w = self.cfg.warmup.max(1) as f64;
+        self.cfg.lr * ((self.step + 1) as f64 / w).min(1.0)
+    }
+
+    /// One update from `grads`; returns the gradient norm before clipping.
+    pub fn step(&mut self, grads: &GradStore) -> Result<f64> {
+        let mut sq = 0.0f64;
+        for var in &self.vars {
+            if let Some(g) = grads.get(var.as_tensor()) {
+                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+            }
+        }
+        let norm = sq.sqrt();
+        let clip = if norm > self.cfg.clip && norm > 0.0 { self.cfg.clip / norm } else { 1.0 };
+        let lr = self.lr();
+        self.step += 1;
+        let c = self.cfg;
+        let bc1 = 1.0 - c.beta1.powi(self.step as i32);
+        let bc2 = 1.0 - c.beta2.powi(self.step as i32);
+        for ((var, m), v) in self.vars.iter().zip(&self.m).zip(&self.v) {
+            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            let g = (g * clip)?;
+            let m_new = ((m.as_tensor() * c.beta1)? + (&g * (1.0 - c.beta1))?)?;
+            let v_new = ((v.as_tensor() * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
+            let update = ((&m_new / bc1)? / ((&v_new / bc2)?.sqrt()? + c.eps)?)?;
+            let theta = ((var.as_tensor() * (1.0 - lr * c.weight_decay))? - (update * lr)?)?;
+            m.set(&m_new)?;
+            v.set(&v_new)?;
+            var.set(&theta)?;
+        }
+        Ok(norm)
+    }
+
+    /// The moments as named tensors (`optim.m.<name>`, `optim.v.<name>`) for a checkpoint.
+    pub fn state_tensors(&self) -> BTreeMap<String, Tensor> {
+        let mut out = BTreeMap::new();
+        for ((name, m), v) in self.names.iter().zip(&self.m).zip(&self.v) {
+            out.insert(format!("{}m.{name}", Self::PREFIX), m.as_tensor().clone());
+            out.insert(format!("{}v.{name}", Self::PREFIX), v.as_tensor().clone());
+        }
+        out
+    }
+
+    /// Name prefix of the optimiser state in a checkpoint.
+    pub const PREFIX: &'static str = "optim.";
+
+    /// Restore moments and the step count saved by [`AdamW::state_tensors`].
+    pub fn load_state(&mut self, tensors: &BTreeMap<String, Tensor>, step: u64) -> Result<()> {
+        for ((name, m), v) in self.names.iter().zip(&self.m).zip(&self.v) {
+            for (kind, var) in [("m", m), ("v", v)] {
+                let key = format!("{}{kind}.{name}", Self::PREFIX);
+                let t = tensors.get(&key).ok_or_else(|| {
+                    ModelError::Input(format!("optimizer state {key} is missing from the checkpoint"))
+                })?;
+                var.set(t)?;
+            }
+        }
+        self.step = step;
+        Ok(())
+    }
+}

@@ -1,0 +1,168 @@
+//! One decoupled training step (method.md §4, Algorithm 1).
+
+use candle_core::{DType, Device, Tensor, D};
+use rand::Rng;
+
+use super::batch::Batch;
+use super::losses::{connection_loss, mask_f32, weighted_bce_with_logits, weighted_cross_entropy};
+use super::noise::{draw_t, mask_noise};
+use super::optim::AdamW;
+use crate::encoder::Task;
+use crate::error::Result;
+use crate::network::{LevelInputs, TssrNet};
+
+/// Which losses a step uses (the ablation switches of the trainer).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainOptions {
+    /// L_connection on (λ_conn = `lambda_connection`).
+    pub connection_loss: bool,
+    pub lambda_connection: f64,
+    /// The refiner pass, L_uniform and L_φ (off: a mask-only model).
+    pub refiner: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions { connection_loss: true, lambda_connection: 1.0, refiner: true }
+    }
+}
+
+/// The losses of one step, each logged on its own.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StepLosses {
+    pub total: f64,
+    pub mask: f64,
+    pub uniform: f64,
+    pub phi: f64,
+    pub connection: f64,
+    /// Share of masked tokens the sculptor's argmax gets right.
+    pub masked_accuracy: f64,
+    /// Share of real tokens the refiner's argmax gets right.
+    pub refined_accuracy: f64,
+    pub grad_norm: f64,
+    pub lr: f64,
+    /// Real tokens in the batch.
+    pub tokens: usize,
+}
+
+/// Gumbel-max: a sample of softmax(row) for every flagged row of `logits` `[N, V]`; other rows keep `x`.
+fn sample_masked(logits: &Tensor, x: &[u32], masked: &[bool], rng: &mut impl Rng) -> Result<Vec<u32>> {
+    let v = logits.dim(D::Minus1)?;
+    let flat: Vec<f32> = logits.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+    let mut out = x.to_vec();
+    for (i, o) in out.iter_mut().enumerate() {
+        if !masked[i] {
+            continue;
+        }
+        let row = &flat[i * v..(i + 1) * v];
+        let mut best = (f32::NEG_INFINITY, 0u32);
+        for (c, &l) in row.iter().enumerate() {
+            let u: f32 = rng.random::<f32>().max(f32::MIN_POSITIVE);
+            let g = l - (-u.ln()).ln();
+            if g > best.0 {
+                best = (g, c as u32);
+            }
+        }
+        *o = best.1;
+    }
+    Ok(out)
+}
+
+fn argmax_rows(logits: &Tensor) -> Result<Vec<u32>> {
+    Ok(logits.argmax(D::Minus1)?.flatten_all()?.to_vec1()?)
+}
+
+/// One step of Algorithm 1 on `batch`: noise, sculptor pass, sample, refiner pass, the four losses,
+/// backward, clip, AdamW. Returns the losses.
+pub fn train_step(
+    net: &TssrNet,
+    batch: &Batch,
+    opt: &mut AdamW,
+    opts: &TrainOptions,
+    rng: &mut impl Rng,
+) -> Result<StepLosses> {
+    let device: Device = batch.points.device().clone();
+    let cfg = net.config();
+    let vocab_v = cfg.bins;
+    let (b, s) = (batch.b, batch.s);
+
+    // Line 1: t per item, x_m = mask-noised x1.
+    let ts: Vec<f64> = (0..b).map(|_| draw_t(rng)).collect();
+    let mut x_m = Vec::with_capacity(b * s);
+    let mut masked = Vec::with_capacity(b * s);
+    for (i, &t) in ts.iter().enumerate() {
+        let r = i * s..(i + 1) * s;
+        let (x, m) = mask_noise(&batch.x1[r.clone()], &batch.valid[r], t, vocab_v, rng);
+        x_m.extend(x);
+        masked.extend(m);
+    }
+    let t = Tensor::from_vec(ts.iter().map(|&t| t as f32).collect::<Vec<_>>(), b, &device)?;
+    let valid = batch.valid_mask(&device)?;
+    let levels = LevelInputs::new(cfg, s, valid.as_ref(), &device)?;
+    let latents = net.context.encoder.forward(&batch.points)?; // shared by both passes
+    let target: Vec<u32> = batch.x1.iter().zip(&batch.valid).map(|(&x, &v)| if v { x } else { 0 }).collect();
+    let target = Tensor::from_vec(target, b * s, &device)?;
+
+    // Line 2: sculptor pass; L_mask over masked positions.
+    let ctx = net.context_tokens(&latents, &t, Task::Sculptor)?;
+    let xm = Tensor::from_vec(x_m.clone(), (b, s), &device)?;
+    let l_m = net.forward(&xm, &levels, &ctx, false)?.logits; // [B, S, V]
+    let l_m_flat = l_m.reshape((b * s, vocab_v as usize))?;
+    let w_masked = mask_f32(&masked, &device)?;
+    let loss_mask = weighted_cross_entropy(&l_m_flat, &target, &w_masked)?;
+    let mut total = loss_mask.clone();
+
+    let pred_m = argmax_rows(&l_m_flat)?;
+    let n_masked = masked.iter().filter(|&&m| m).count();
+    let correct_m = (0..b * s).filter(|&i| masked[i] && pred_m[i] == batch.x1[i]).count();
+    let mut out = StepLosses {
+        mask: loss_mask.to_scalar::<f32>()? as f64,
+        masked_accuracy: correct_m as f64 / n_masked.max(1) as f64,
+        tokens: batch.real_tokens(),
+        lr: opt.lr(),
+        ..Default::default()
+    };
+
+    let mut connection = None;
+    if opts.connection_loss {
+        connection = Some(connection_loss(&l_m, &batch.groups)?);
+    }
+
+    if opts.refiner {
+        // Line 3: fill every masked position with a sample of the sculptor (no gradient).
+        let x_u = sample_masked(&l_m_flat.detach(), &x_m, &masked, rng)?;
+        // Line 4: refiner pass; L_uniform over all real positions.
+        let ctx = net.context_tokens(&latents, &t, Task::Refiner)?;
+        let xu = Tensor::from_vec(x_u, (b, s), &device)?;
+        let o = net.forward(&xu, &levels, &ctx, true)?;
+        let l_u_flat = o.logits.reshape((b * s, vocab_v as usize))?;
+        let w_valid = mask_f32(&batch.valid, &device)?;
+        let loss_uniform = weighted_cross_entropy(&l_u_flat, &target, &w_valid)?;
+        // Line 5: L_φ = BCE(φ, [argmax ℓ_u == x1]) over real positions.
+        let pred_u = argmax_rows(&l_u_flat)?;
+        let right: Vec<bool> = (0..b * s).map(|i| pred_u[i] == batch.x1[i]).collect();
+        let phi = o.confidence.expect("asked for φ").reshape(b * s)?;
+        let loss_phi = weighted_bce_with_logits(&phi, &mask_f32(&right, &device)?, &w_valid)?;
+        out.uniform = loss_uniform.to_scalar::<f32>()? as f64;
+        out.phi = loss_phi.to_scalar::<f32>()? as f64;
+        let n_real = batch.real_tokens();
+        out.refined_accuracy = (0..b * s).filter(|&i| batch.valid[i] && right[i]).count() as f64 / n_real.max(1) as f64;
+        total = ((total + loss_uniform)? + loss_phi)?;
+        if opts.connection_loss {
+            let c = connection_loss(&o.logits, &batch.groups)?;
+            connection = Some(match connection {
+                Some(m) => (m + c)?,
+                None => c,
+            });
+        }
+    }
+    // Line 6–7: L = L_mask + L_uniform + L_φ + λ·L_connection.
+    if let Some(c) = connection {
+        out.connection = c.to_scalar::<f32>()? as f64;
+        total = (total + (c * opts.lambda_connection)?)?;
+    }
+    out.total = total.to_scalar::<f32>()? as f64;
+    let grads = total.backward()?;
+    out.grad_norm = opt.step(&grads)?;
+    Ok(out)
+}

@@ -1,0 +1,20 @@
+//! Errors of the model crate.
+
+/// What went wrong building, loading or running the network.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("invalid config: {0}")]
+    Config(String),
+    #[error("invalid input: {0}")]
+    Input(String),
+    #[error("checkpoint {path}: {problem}")]
+    Checkpoint { path: String, problem: String },
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    #[error(transparent)]
+    Mesh(#[from] tssr_mesh::MeshError),
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+}
+
+pub type Result<T, E = ModelError> = std::result::Result<T, E>;

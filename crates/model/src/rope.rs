@@ -1,0 +1,194 @@
+//! Multi-level rotary position embedding (method.md §3).
+//!
+//! "Half" layout: pair m of a head is (x[m], x[m + hd/2]). The hd/2 pairs are split into chunks, one
+//! per position axis: at the token level (a, a, rest) with a = ⌊hd/3⌋ rounded down to even, rotated by
+//! the face index i/9, the vertex index (i/3) mod 3 and the coordinate index i mod 3; at the vertex level
+//! by (j/3, j mod 3, 0); at the face level one chunk, the face index (1-D RoPE over the whole head).
+//! Up to a fixed permutation of head dims this is "split head_dim into chunks, rotate each by its index".
+
+use candle_core::{DType, Device, Tensor, D};
+
+use crate::config::RopeKind;
+use crate::error::Result;
+
+/// The three hourglass levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Level {
+    /// Length S = 9N, one position per token.
+    Token,
+    /// Length S/3, one position per face corner.
+    Vertex,
+    /// Length S/9, one position per face.
+    Face,
+}
+
+impl Level {
+    /// Positions of this level per face (9, 3, 1).
+    pub fn per_face(self) -> usize {
+        match self {
+            Level::Token => 9,
+            Level::Vertex => 3,
+            Level::Face => 1,
+        }
+    }
+}
+
+/// Head-dim chunk sizes (each even, summing to `hd`) and the position of each axis, for a level.
+fn layout(kind: RopeKind, level: Level, hd: usize) -> Vec<usize> {
+    match (kind, level) {
+        (RopeKind::MultiLevel, Level::Token | Level::Vertex) => {
+            let a = (hd / 3) / 2 * 2;
+            vec![a, a, hd - 2 * a]
+        }
+        _ => vec![hd],
+    }
+}
+
+/// Integer positions of element `i` of a level, one per chunk of [`layout`].
+fn positions(kind: RopeKind, level: Level, i: usize) -> Vec<i64> {
+    let i = i as i64;
+    match (kind, level) {
+        (RopeKind::MultiLevel, Level::Token) => vec![i / 9, (i / 3) % 3, i % 3],
+        (RopeKind::MultiLevel, Level::Vertex) => vec![i / 3, i % 3, 0],
+        _ => vec![i],
+    }
+}
+
+/// Rotation angles (hd/2 of them) for one element with per-chunk positions `pos`.
+pub fn angles(pos: &[i64], chunks: &[usize], theta: f64) -> Vec<f64> {
+    let mut out = Vec::with_capacity(chunks.iter().sum::<usize>() / 2);
+    for (&p, &c) in pos.iter().zip(chunks) {
+        for m in 0..c / 2 {
+            let inv = theta.powf(-((2 * m) as f64) / c as f64);
+            out.push(p as f64 * inv);
+        }
+    }
+    out
+}
+
+/// cos and sin tables `[len, hd]` for one level (each angle repeated for both halves).
+#[derive(Clone, Debug)]
+pub struct RopeTable {
+    pub cos: Tensor,
+    pub sin: Tensor,
+}
+
+impl RopeTable {
+    pub fn new(kind: RopeKind, level: Level, len: usize, hd: usize, theta: f64, device: &Device) -> Result<RopeTable> {
+        let chunks = layout(kind, level, hd);
+        let mut cos = Vec::with_capacity(len * hd);
+        let mut sin = Vec::with_capacity(len * hd);
+        for i in 0..len {
+            let a = angles(&positions(kind, level, i), &chunks, theta);
+            for _ in 0..2 {
+                cos.extend(a.iter().map(|x| x.cos() as f32));
+                sin.extend(a.iter().map(|x| x.sin() as f32));
+            }
+        }
+        Ok(RopeTable { cos: Tensor::from_vec(cos, (len, hd), device)?, sin: Tensor::from_vec(sin, (len, hd), device)? })
+    }
+
+    /// Rotate `x` `[B, H, S, hd]`: x·cos + rotate_half(x)·sin, rotate_half(x) = (−x₂, x₁).
+    pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
+        let hd = x.dim(D::Minus1)?;
+        let x1 = x.narrow(D::Minus1, 0, hd / 2)?;
+        let x2 = x.narrow(D::Minus1, hd / 2, hd / 2)?;
+        let rot = Tensor::cat(&[&x2.neg()?, &x1], D::Minus1)?;
+        let cos = self.cos.to_dtype(x.dtype())?;
+        let sin = self.sin.to_dtype(x.dtype())?;
+        Ok((x.broadcast_mul(&cos)? + rot.broadcast_mul(&sin)?)?)
+    }
+
+    pub fn len(&self) -> usize {
+        self.cos.dims()[0]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// f32 check helper.
+    pub fn dtype(&self) -> DType {
+        self.cos.dtype()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Score of q rotated at `pq` against k rotated at `pk` (pure Rust, half layout).
+    fn score(q: &[f64], k: &[f64], pq: &[i64], pk: &[i64], chunks: &[usize]) -> f64 {
+        let hd = q.len();
+        let rot = |x: &[f64], p: &[i64]| {
+            let a = angles(p, chunks, 10_000.0);
+            let mut y = vec![0.0; hd];
+            for m in 0..hd / 2 {
+                let (c, s) = (a[m].cos(), a[m].sin());
+                y[m] = x[m] * c - x[m + hd / 2] * s;
+                y[m + hd / 2] = x[m + hd / 2] * c + x[m] * s;
+            }
+            y
+        };
+        rot(q, pq).iter().zip(rot(k, pk)).map(|(a, b)| a * b).sum()
+    }
+
+    fn vecs(hd: usize) -> (Vec<f64>, Vec<f64>) {
+        let q = (0..hd).map(|i| ((i * 7 + 3) % 11) as f64 / 11.0 - 0.4).collect();
+        let k = (0..hd).map(|i| ((i * 5 + 1) % 13) as f64 / 13.0 - 0.5).collect();
+        (q, k)
+    }
+
+    #[test]
+    fn scores_depend_only_on_differences_per_axis() {
+        let hd = 64;
+        let chunks = layout(RopeKind::MultiLevel, Level::Token, hd);
+        assert_eq!(chunks, vec![20, 20, 24]);
+        let (q, k) = vecs(hd);
+        let base = score(&q, &k, &[5, 1, 2], &[3, 0, 1], &chunks);
+        for axis in 0..3 {
+            let mut pq = [5, 1, 2];
+            let mut pk = [3, 0, 1];
+            pq[axis] += 7;
+            pk[axis] += 7;
+            assert!((score(&q, &k, &pq, &pk, &chunks) - base).abs() < 1e-9, "axis {axis}");
+        }
+    }
+
+    #[test]
+    fn the_three_axes_are_distinct() {
+        let hd = 64;
+        let chunks = layout(RopeKind::MultiLevel, Level::Token, hd);
+        let (q, k) = vecs(hd);
+        let s = |d: [i64; 3]| score(&q, &k, &d, &[0, 0, 0], &chunks);
+        let (f, v, c) = (s([1, 0, 0]), s([0, 1, 0]), s([0, 0, 1]));
+        assert!((f - v).abs() > 1e-3 && (v - c).abs() > 1e-3 && (f - c).abs() > 1e-3, "{f} {v} {c}");
+    }
+
+    #[test]
+    fn level_positions() {
+        assert_eq!(positions(RopeKind::MultiLevel, Level::Token, 22), vec![2, 1, 1]);
+        assert_eq!(positions(RopeKind::MultiLevel, Level::Vertex, 7), vec![2, 1, 0]);
+        assert_eq!(positions(RopeKind::MultiLevel, Level::Face, 7), vec![7]);
+        assert_eq!(positions(RopeKind::OneD, Level::Token, 22), vec![22]);
+    }
+
+    #[test]
+    fn table_matches_pure_rotation() {
+        let (hd, len) = (12, 18);
+        let t = RopeTable::new(RopeKind::MultiLevel, Level::Token, len, hd, 10_000.0, &Device::Cpu).unwrap();
+        let x = Tensor::arange(0f32, (len * hd) as f32, &Device::Cpu).unwrap().reshape((1, 1, len, hd)).unwrap();
+        let x = (x / 100.0).unwrap();
+        let y: Vec<f32> = t.apply(&x).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
+        let chunks = layout(RopeKind::MultiLevel, Level::Token, hd);
+        for i in 0..len {
+            let a = angles(&positions(RopeKind::MultiLevel, Level::Token, i), &chunks, 10_000.0);
+            for m in 0..hd / 2 {
+                let (x1, x2) = (xs[i * hd + m] as f64, xs[i * hd + m + hd / 2] as f64);
+                let want = x1 * a[m].cos() - x2 * a[m].sin();
+                assert!((y[i * hd + m] as f64 - want).abs() < 1e-5);
+            }
+        }
+    }
+}
