@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// What is wrong with a mesh, a point cloud or a token file.
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
-    #[error("cannot read or write: {0}")]
+    #[error("{0}")]
     Io(#[from] std::io::Error),
     #[error("not a valid {format} file: {detail}")]
     Parse { format: &'static str, detail: String },

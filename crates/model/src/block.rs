@@ -1,12 +1,12 @@
 //! Attention layers, the hourglass block and a level stack (method.md §3).
 
 use candle_core::{Module, Tensor};
-use candle_nn::{Linear, VarBuilder};
+use candle_nn::VarBuilder;
 
 use crate::attention::{attention, AttnSpec, Window};
 use crate::config::Config;
 use crate::error::Result;
-use crate::layers::{RmsNorm, SwiGlu};
+use crate::layers::{Linear, RmsNorm, SwiGlu};
 use crate::rope::RopeTable;
 
 /// One side of an attention: the sequence's rotary table and key-padding mask (`[B, S]` u8, 1 = real).
@@ -33,7 +33,8 @@ fn merge_heads(x: &Tensor) -> Result<Tensor> {
 #[derive(Clone, Debug)]
 pub struct Attention {
     q: Linear,
-    kv: Linear,
+    k: Linear,
+    v: Linear,
     out: Linear,
     q_norm: Option<RmsNorm>,
     k_norm: Option<RmsNorm>,
@@ -50,9 +51,10 @@ impl Attention {
             (None, None)
         };
         Ok(Attention {
-            q: candle_nn::linear_no_bias(d, d, vb.pp("q"))?,
-            kv: candle_nn::linear_no_bias(d_mem, 2 * d, vb.pp("kv"))?,
-            out: candle_nn::linear_no_bias(d, d, vb.pp("out"))?,
+            q: Linear::no_bias(d, d, vb.pp("q"))?,
+            k: Linear::no_bias(d_mem, d, vb.pp("k"))?,
+            v: Linear::no_bias(d_mem, d, vb.pp("v"))?,
+            out: Linear::no_bias(d, d, vb.pp("out"))?,
             q_norm,
             k_norm,
             heads,
@@ -62,11 +64,10 @@ impl Attention {
 
     /// x `[B, Sq, d]`, mem `[B, Sk, d_mem]` → `[B, Sq, d]`.
     pub fn forward(&self, x: &Tensor, mem: &Tensor, qs: Side, ks: Side, window: Option<Window>) -> Result<Tensor> {
-        let d = self.q.weight().dims()[0];
+        // Separate k and v projections (not one split by `narrow`: see `SwiGlu`).
         let mut q = split_heads(&self.q.forward(x)?, self.heads)?; // [B, H, Sq, hd]
-        let kv = self.kv.forward(mem)?; // [B, Sk, 2d]
-        let mut k = split_heads(&kv.narrow(2, 0, d)?, self.heads)?; // [B, H, Sk, hd]
-        let v = split_heads(&kv.narrow(2, d, d)?, self.heads)?;
+        let mut k = split_heads(&self.k.forward(mem)?, self.heads)?; // [B, H, Sk, hd]
+        let v = split_heads(&self.v.forward(mem)?, self.heads)?;
         if let (Some(qn), Some(kn)) = (&self.q_norm, &self.k_norm) {
             q = qn.forward(&q)?;
             k = kn.forward(&k)?;

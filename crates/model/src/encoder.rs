@@ -2,12 +2,12 @@
 //! embedding, concatenated into `[B, L + 2, d_ctx]` context tokens.
 
 use candle_core::{DType, Device, Module, Tensor, D};
-use candle_nn::{Embedding, Linear, VarBuilder};
+use candle_nn::{Embedding, VarBuilder};
 
 use crate::block::{Attention, Side};
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::layers::{RmsNorm, SwiGlu};
+use crate::layers::{Linear, RmsNorm, SwiGlu};
 
 /// Which network the shared weights act as (the task flag).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,7 +77,7 @@ impl PointEncoder {
         }
         let freqs: Vec<f32> = (0..cfg.fourier_octaves).map(|k| (2f32).powi(k as i32) * std::f32::consts::PI).collect();
         Ok(PointEncoder {
-            input: candle_nn::linear(n_in, cfg.ctx_dim, vb.pp("input"))?,
+            input: Linear::new(n_in, cfg.ctx_dim, vb.pp("input"))?,
             latents,
             layers,
             norm: RmsNorm::new(cfg.ctx_dim, cfg.norm_eps, vb.pp("norm"))?,
@@ -116,11 +116,7 @@ pub struct TimeEmbedding {
 
 impl TimeEmbedding {
     pub fn new(dim: usize, vb: VarBuilder) -> Result<TimeEmbedding> {
-        Ok(TimeEmbedding {
-            l1: candle_nn::linear(dim, dim, vb.pp("l1"))?,
-            l2: candle_nn::linear(dim, dim, vb.pp("l2"))?,
-            dim,
-        })
+        Ok(TimeEmbedding { l1: Linear::new(dim, dim, vb.pp("l1"))?, l2: Linear::new(dim, dim, vb.pp("l2"))?, dim })
     }
 
     /// t `[B]` in [0, 1] → `[B, dim]`.

@@ -3,8 +3,8 @@
 //! candle-nn's `RmsNorm` runs a fused kernel that has no backward pass (`apply_op2_no_bwd`), so a
 //! model trained with it silently gets no gradient through its norms; this RMSNorm is differentiable.
 
-use candle_core::{DType, Module, Tensor, D};
-use candle_nn::{Linear, VarBuilder};
+use candle_core::{Module, Tensor};
+use candle_nn::VarBuilder;
 
 use crate::error::Result;
 
@@ -24,37 +24,75 @@ impl RmsNorm {
 
 impl Module for RmsNorm {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let dtype = x.dtype();
-        let x = if dtype == DType::F32 { x.clone() } else { x.to_dtype(DType::F32)? };
-        let ms = x.sqr()?.mean_keepdim(D::Minus1)?;
-        let y = x.broadcast_div(&(ms + self.eps)?.sqrt()?)?;
-        y.to_dtype(dtype)?.broadcast_mul(&self.weight)
+        crate::ops::rms_norm::rms_norm(x, &self.weight, self.eps)
     }
 }
 
-/// SwiGLU feed-forward: down(silu(gate(x)) ⊙ up(x)), gate and up fused in one projection.
+/// A linear layer y = x Wᵀ (+ b) over the last dimension. Inputs of any rank are flattened to one
+/// 2-D matmul (candle's `Linear` broadcasts the weight over the batch instead, which is slower).
+#[derive(Clone, Debug)]
+pub struct Linear {
+    weight: Tensor,
+    bias: Option<Tensor>,
+}
+
+impl Linear {
+    /// With a bias (PyTorch's default initialisation, as candle-nn's `linear`).
+    pub fn new(d_in: usize, d_out: usize, vb: VarBuilder) -> Result<Linear> {
+        let l = candle_nn::linear(d_in, d_out, vb)?;
+        Ok(Linear { weight: l.weight().clone(), bias: l.bias().cloned() })
+    }
+    /// Without a bias.
+    pub fn no_bias(d_in: usize, d_out: usize, vb: VarBuilder) -> Result<Linear> {
+        let l = candle_nn::linear_no_bias(d_in, d_out, vb)?;
+        Ok(Linear { weight: l.weight().clone(), bias: None })
+    }
+    /// `[d_out, d_in]`.
+    pub fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+}
+
+impl Module for Linear {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let dims = x.dims();
+        let d_in = dims[dims.len() - 1];
+        let rows = x.elem_count() / d_in.max(1);
+        let y = x.reshape((rows, d_in))?.matmul(&self.weight.t()?)?; // [rows, d_out]
+        let y = match &self.bias {
+            Some(b) => y.broadcast_add(b)?,
+            None => y,
+        };
+        let mut out = dims.to_vec();
+        *out.last_mut().expect("rank ≥ 1") = self.weight.dim(0)?;
+        y.reshape(out)
+    }
+}
+
+/// SwiGLU feed-forward: down(silu(gate(x)) ⊙ up(x)).
 #[derive(Clone, Debug)]
 pub struct SwiGlu {
-    gate_up: Linear,
+    gate: Linear,
+    up: Linear,
     down: Linear,
-    hidden: usize,
 }
 
 impl SwiGlu {
     pub fn new(d: usize, hidden: usize, vb: VarBuilder) -> Result<SwiGlu> {
         Ok(SwiGlu {
-            gate_up: candle_nn::linear_no_bias(d, 2 * hidden, vb.pp("gate_up"))?,
-            down: candle_nn::linear_no_bias(hidden, d, vb.pp("down"))?,
-            hidden,
+            gate: Linear::no_bias(d, hidden, vb.pp("gate"))?,
+            up: Linear::no_bias(d, hidden, vb.pp("up"))?,
+            down: Linear::no_bias(hidden, d, vb.pp("down"))?,
         })
     }
 }
 
 impl Module for SwiGlu {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let gu = self.gate_up.forward(x)?; // [.., 2·hidden]
-        let g = gu.narrow(D::Minus1, 0, self.hidden)?;
-        let u = gu.narrow(D::Minus1, self.hidden, self.hidden)?;
+        // Two projections rather than one fused [gate | up] split by `narrow`: candle's backward of
+        // `narrow` pads each gradient back to the full width, which costs more than the second matmul saves.
+        let g = self.gate.forward(x)?;
+        let u = self.up.forward(x)?;
         self.down.forward(&(candle_nn::ops::silu(&g)? * u)?)
     }
 }
@@ -62,7 +100,7 @@ impl Module for SwiGlu {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::{DType, Device, Var};
     use candle_nn::VarMap;
 
     #[test]

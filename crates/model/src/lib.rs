@@ -12,6 +12,7 @@ pub mod error;
 pub mod flops;
 pub mod layers;
 pub mod network;
+pub mod ops;
 pub mod params;
 pub mod rope;
 

@@ -3,13 +3,14 @@
 //! detached classifier head φ.
 
 use candle_core::{DType, Device, Module, Tensor};
-use candle_nn::{Embedding, Linear, VarBuilder};
+use candle_nn::{Embedding, VarBuilder};
 
 use crate::attention::Window;
 use crate::block::{Memory, Side, Stack};
 use crate::config::Config;
 use crate::encoder::{Context, Task};
 use crate::error::{ModelError, Result};
+use crate::layers::Linear;
 use crate::rope::{Level, RopeTable};
 
 /// Shortening factor between levels.
@@ -83,19 +84,19 @@ impl TssrNet {
             cfg: cfg.clone(),
             embed: candle_nn::embedding(cfg.bins as usize + 4, d, vb.pp("embed"))?,
             tok_down: stack(0, "tok_down")?,
-            down1: candle_nn::linear(SHORTEN * d, d, vb.pp("down1"))?,
+            down1: Linear::new(SHORTEN * d, d, vb.pp("down1"))?,
             vert_down: stack(1, "vert_down")?,
-            down2: candle_nn::linear(SHORTEN * d, d, vb.pp("down2"))?,
+            down2: Linear::new(SHORTEN * d, d, vb.pp("down2"))?,
             face: stack(2, "face")?,
-            up2: candle_nn::linear(d, SHORTEN * d, vb.pp("up2"))?,
+            up2: Linear::new(d, SHORTEN * d, vb.pp("up2"))?,
             vert_up: stack(3, "vert_up")?,
-            up1: candle_nn::linear(d, SHORTEN * d, vb.pp("up1"))?,
+            up1: Linear::new(d, SHORTEN * d, vb.pp("up1"))?,
             tok_up: stack(4, "tok_up")?,
-            head: candle_nn::linear(d, cfg.bins as usize, vb.pp("head"))?,
+            head: Linear::new(d, cfg.bins as usize, vb.pp("head"))?,
             classifier: [
-                candle_nn::linear(d, d / 2, vb.pp("classifier.0"))?,
-                candle_nn::linear(d / 2, d / 4, vb.pp("classifier.1"))?,
-                candle_nn::linear(d / 4, 1, vb.pp("classifier.2"))?,
+                Linear::new(d, d / 2, vb.pp("classifier.0"))?,
+                Linear::new(d / 2, d / 4, vb.pp("classifier.1"))?,
+                Linear::new(d / 4, 1, vb.pp("classifier.2"))?,
             ],
             context: Context::new(cfg, vb.pp("context"))?,
         })

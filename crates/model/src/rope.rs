@@ -6,10 +6,13 @@
 //! by (j/3, j mod 3, 0); at the face level one chunk, the face index (1-D RoPE over the whole head).
 //! Up to a fixed permutation of head dims this is "split head_dim into chunks, rotate each by its index".
 
+use std::sync::Arc;
+
 use candle_core::{DType, Device, Tensor, D};
 
 use crate::config::RopeKind;
 use crate::error::Result;
+use crate::ops::rope::HostTable;
 
 /// The three hourglass levels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -71,6 +74,8 @@ pub fn angles(pos: &[i64], chunks: &[usize], theta: f64) -> Vec<f64> {
 pub struct RopeTable {
     pub cos: Tensor,
     pub sin: Tensor,
+    /// The same tables on the host, for the fused CPU kernel.
+    host: HostTable,
 }
 
 impl RopeTable {
@@ -85,11 +90,25 @@ impl RopeTable {
                 sin.extend(a.iter().map(|x| x.sin() as f32));
             }
         }
-        Ok(RopeTable { cos: Tensor::from_vec(cos, (len, hd), device)?, sin: Tensor::from_vec(sin, (len, hd), device)? })
+        let host = HostTable { cos: Arc::new(cos), sin: Arc::new(sin), len, hd };
+        Ok(RopeTable {
+            cos: Tensor::from_slice(&host.cos, (len, hd), device)?,
+            sin: Tensor::from_slice(&host.sin, (len, hd), device)?,
+            host,
+        })
     }
 
     /// Rotate `x` `[B, H, S, hd]`: x·cos + rotate_half(x)·sin, rotate_half(x) = (−x₂, x₁).
+    /// Fused on the CPU for contiguous f32, candle ops elsewhere.
     pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
+        if matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous() {
+            return Ok(crate::ops::rope::rope(x, &self.host)?);
+        }
+        self.apply_composite(x)
+    }
+
+    /// The composite of candle ops (any device; the oracle of the fused kernel).
+    pub fn apply_composite(&self, x: &Tensor) -> Result<Tensor> {
         let hd = x.dim(D::Minus1)?;
         let x1 = x.narrow(D::Minus1, 0, hd / 2)?;
         let x2 = x.narrow(D::Minus1, hd / 2, hd / 2)?;
@@ -105,11 +124,6 @@ impl RopeTable {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
-    }
-
-    /// f32 check helper.
-    pub fn dtype(&self) -> DType {
-        self.cos.dtype()
     }
 }
 
@@ -171,6 +185,25 @@ mod tests {
         assert_eq!(positions(RopeKind::MultiLevel, Level::Vertex, 7), vec![2, 1, 0]);
         assert_eq!(positions(RopeKind::MultiLevel, Level::Face, 7), vec![7]);
         assert_eq!(positions(RopeKind::OneD, Level::Token, 22), vec![22]);
+    }
+
+    #[test]
+    fn fused_matches_composite_forward_and_gradient() {
+        use candle_core::Var;
+        let (hd, len) = (20, 27);
+        let t = RopeTable::new(RopeKind::MultiLevel, Level::Token, len, hd, 10_000.0, &Device::Cpu).unwrap();
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 3, len, hd), &Device::Cpu).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (2, 3, len, hd), &Device::Cpu).unwrap();
+        let run = |fused: bool| {
+            let y = if fused { t.apply(x.as_tensor()) } else { t.apply_composite(x.as_tensor()) }.unwrap();
+            let g = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            (y, g.get(x.as_tensor()).unwrap().clone())
+        };
+        let ((y1, g1), (y2, g2)) = (run(true), run(false));
+        for (a, b) in [(y1, y2), (g1, g2)] {
+            let diff: f32 = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            assert!(diff < 1e-5, "{diff}");
+        }
     }
 
     #[test]

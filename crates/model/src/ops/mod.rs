@@ -1,0 +1,19 @@
+//! Fused CPU kernels with their own backward passes, for the element-wise chains that dominate a
+//! candle training step on CPU (each candle op allocates, launches and, in backward, accumulates a
+//! gradient of its own). Each op falls back to the equivalent composite of candle ops on other devices
+//! and dtypes, which also serves as its test oracle.
+
+pub mod rms_norm;
+pub mod rope;
+
+use candle_core::{DType, Device, Tensor};
+
+/// Whether the fused CPU kernels apply to `x` (f32, contiguous, on the CPU).
+fn fused_applies(x: &Tensor) -> bool {
+    matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous()
+}
+
+/// Rows per parallel task for `n` rows of `d` values: about 32k values a task.
+fn rows_per_task(d: usize) -> usize {
+    (32_768 / d.max(1)).max(1)
+}

@@ -1,0 +1,180 @@
+//! RMSNorm y = x · r · g with r = 1/√(mean(x²) + ε), fused forward and backward:
+//! dx = r·(g⊙dy) − x·r³/D · Σⱼ gⱼ dyⱼ xⱼ,  dg = Σ_rows dy ⊙ x · r.
+
+use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, D};
+use rayon::prelude::*;
+
+use super::{fused_applies, rows_per_task};
+
+fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    let data = s.as_slice::<f32>()?;
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("rms-norm: input must be contiguous"),
+    }
+}
+
+struct RmsNormOp {
+    eps: f32,
+}
+
+impl CustomOp2 for RmsNormOp {
+    fn name(&self) -> &'static str {
+        "tssr-rms-norm"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (x, g) = (slice(s1, l1)?, slice(s2, l2)?);
+        let d = g.len();
+        let mut y = vec![0f32; x.len()];
+        let chunk = rows_per_task(d) * d;
+        y.par_chunks_mut(chunk).zip(x.par_chunks(chunk)).for_each(|(yc, xc)| {
+            for (yr, xr) in yc.chunks_exact_mut(d).zip(xc.chunks_exact(d)) {
+                let ms = xr.iter().map(|v| v * v).sum::<f32>() / d as f32;
+                let r = 1.0 / (ms + self.eps).sqrt();
+                for ((o, &v), &w) in yr.iter_mut().zip(xr).zip(g) {
+                    *o = v * r * w;
+                }
+            }
+        });
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        _res: &Tensor,
+        dy: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let dy = dy.contiguous()?;
+        let dx = x.apply_op3_no_bwd(g, &dy, &RmsNormBwd { eps: self.eps, wrt: Wrt::Input })?;
+        let dg = x.apply_op3_no_bwd(g, &dy, &RmsNormBwd { eps: self.eps, wrt: Wrt::Gain })?;
+        Ok((Some(dx), Some(dg)))
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Wrt {
+    /// dx = r·(g⊙dy) − x·r³/D · Σⱼ gⱼ dyⱼ xⱼ, shaped like x.
+    Input,
+    /// dg = Σ_rows dy ⊙ x · r, shaped like g.
+    Gain,
+}
+
+/// The backward kernels (x, g, dy) → dx or dg; each recomputes r (one pass over a row).
+struct RmsNormBwd {
+    eps: f32,
+    wrt: Wrt,
+}
+
+impl candle_core::CustomOp3 for RmsNormBwd {
+    fn name(&self) -> &'static str {
+        "tssr-rms-norm-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (x, g, dy) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let d = g.len();
+        let chunk = rows_per_task(d) * d;
+        let inv_rms = |xr: &[f32]| 1.0 / (xr.iter().map(|v| v * v).sum::<f32>() / d as f32 + self.eps).sqrt();
+        match self.wrt {
+            Wrt::Input => {
+                let mut dx = vec![0f32; x.len()];
+                dx.par_chunks_mut(chunk).zip(x.par_chunks(chunk).zip(dy.par_chunks(chunk))).for_each(
+                    |(dxc, (xc, dyc))| {
+                        for ((dxr, xr), dyr) in dxc.chunks_exact_mut(d).zip(xc.chunks_exact(d)).zip(dyc.chunks_exact(d))
+                        {
+                            let r = inv_rms(xr);
+                            let dot: f32 = xr.iter().zip(dyr).zip(g).map(|((&xv, &dv), &gv)| xv * dv * gv).sum();
+                            let k = r * r * r * dot / d as f32;
+                            for (((o, &xv), &dv), &gv) in dxr.iter_mut().zip(xr).zip(dyr).zip(g) {
+                                *o = r * gv * dv - xv * k;
+                            }
+                        }
+                    },
+                );
+                Ok((CpuStorage::F32(dx), l1.shape().clone()))
+            }
+            Wrt::Gain => {
+                let dg = x
+                    .par_chunks(chunk)
+                    .zip(dy.par_chunks(chunk))
+                    .map(|(xc, dyc)| {
+                        let mut dg = vec![0f32; d];
+                        for (xr, dyr) in xc.chunks_exact(d).zip(dyc.chunks_exact(d)) {
+                            let r = inv_rms(xr);
+                            for ((a, &xv), &dv) in dg.iter_mut().zip(xr).zip(dyr) {
+                                *a += dv * xv * r;
+                            }
+                        }
+                        dg
+                    })
+                    .reduce(
+                        || vec![0f32; d],
+                        |mut a, b| {
+                            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+                            a
+                        },
+                    );
+                Ok((CpuStorage::F32(dg), l2.shape().clone()))
+            }
+        }
+    }
+}
+
+/// RMSNorm over the last dimension with gain `g` `[D]`: fused on the CPU for f32, candle ops elsewhere.
+pub fn rms_norm(x: &Tensor, g: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
+    if fused_applies(x) && fused_applies(g) && x.dim(D::Minus1)? == g.dim(0)? && x.elem_count() >= g.elem_count() {
+        return x.apply_op2(g, RmsNormOp { eps: eps as f32 });
+    }
+    rms_norm_composite(x, g, eps)
+}
+
+/// The composite of candle ops (any device and dtype; the oracle).
+pub fn rms_norm_composite(x: &Tensor, g: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
+    let dtype = x.dtype();
+    let xf = x.to_dtype(candle_core::DType::F32)?;
+    let ms = xf.sqr()?.mean_keepdim(D::Minus1)?;
+    let y = xf.broadcast_div(&(ms + eps)?.sqrt()?)?;
+    y.to_dtype(dtype)?.broadcast_mul(g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    #[test]
+    fn fused_matches_composite_forward_and_gradients() {
+        let dev = Device::Cpu;
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap()).unwrap();
+        let g = Var::from_tensor(&Tensor::randn(1f32, 0.3, 48, &dev).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap();
+        let run = |f: &dyn Fn(&Tensor, &Tensor) -> candle_core::Result<Tensor>| {
+            let y = f(x.as_tensor(), g.as_tensor()).unwrap();
+            let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            (y, grads.get(x.as_tensor()).unwrap().clone(), grads.get(g.as_tensor()).unwrap().clone())
+        };
+        let (y1, dx1, dg1) = run(&|x, g| rms_norm(x, g, 1e-6));
+        let (y2, dx2, dg2) = run(&|x, g| rms_norm_composite(x, g, 1e-6));
+        for (a, b, what) in [(y1, y2, "y"), (dx1, dx2, "dx"), (dg1, dg2, "dg")] {
+            let diff: f32 = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            assert!(diff < 1e-4, "{what}: {diff}");
+        }
+    }
+}

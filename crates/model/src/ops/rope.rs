@@ -1,0 +1,67 @@
+//! Rotary embedding in the half layout, fused: y₁ = x₁·c − x₂·s, y₂ = x₂·c + x₁·s for each pair
+//! (x[m], x[m + hd/2]). Its backward is the inverse rotation (the same kernel with −s).
+
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
+use rayon::prelude::*;
+
+use super::rows_per_task;
+
+/// Host copies of a `[S, hd]` cos/sin table (each angle repeated in both halves).
+#[derive(Clone, Debug)]
+pub struct HostTable {
+    pub cos: Arc<Vec<f32>>,
+    pub sin: Arc<Vec<f32>>,
+    pub len: usize,
+    pub hd: usize,
+}
+
+struct RopeOp {
+    table: HostTable,
+    /// Rotate by −θ (the backward pass).
+    inverse: bool,
+}
+
+impl CustomOp1 for RopeOp {
+    fn name(&self) -> &'static str {
+        "tssr-rope"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let data = s.as_slice::<f32>()?;
+        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("rope: input must be contiguous") };
+        let x = &data[a..b];
+        let HostTable { cos, sin, len, hd } = &self.table;
+        let (len, hd, half) = (*len, *hd, *hd / 2);
+        let dims = l.dims();
+        if dims.len() < 2 || dims[dims.len() - 1] != hd || dims[dims.len() - 2] != len {
+            candle_core::bail!("rope: input {dims:?} does not end in [{len}, {hd}]");
+        }
+        let sign = if self.inverse { -1.0 } else { 1.0 };
+        let mut y = vec![0f32; x.len()];
+        let rows = rows_per_task(hd);
+        y.par_chunks_mut(rows * hd).zip(x.par_chunks(rows * hd)).enumerate().for_each(|(t, (yc, xc))| {
+            for (r, (yr, xr)) in yc.chunks_exact_mut(hd).zip(xc.chunks_exact(hd)).enumerate() {
+                let pos = (t * rows + r) % len;
+                let (c, s) = (&cos[pos * hd..pos * hd + hd], &sin[pos * hd..pos * hd + hd]);
+                for m in 0..half {
+                    let (x1, x2) = (xr[m], xr[m + half]);
+                    yr[m] = x1 * c[m] - sign * x2 * s[m];
+                    yr[m + half] = x2 * c[m + half] + sign * x1 * s[m + half];
+                }
+            }
+        });
+        Ok((CpuStorage::F32(y), l.shape().clone()))
+    }
+
+    fn bwd(&self, _x: &Tensor, _res: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        let dy = dy.contiguous()?;
+        Ok(Some(dy.apply_op1_no_bwd(&RopeOp { table: self.table.clone(), inverse: !self.inverse })?))
+    }
+}
+
+/// Rotate `x` `[..., S, hd]` (contiguous f32 on the CPU) by the table.
+pub fn rope(x: &Tensor, table: &HostTable) -> candle_core::Result<Tensor> {
+    x.apply_op1(RopeOp { table: table.clone(), inverse: false })
+}
