@@ -151,6 +151,16 @@ impl Mesh {
     }
 }
 
+/// A closed, outward-oriented tetrahedron (a test fixture).
+#[cfg(test)]
+pub(crate) fn tetrahedron() -> Mesh {
+    Mesh::new(
+        vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]],
+        vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+    )
+    .unwrap()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

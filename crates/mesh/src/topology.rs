@@ -82,13 +82,7 @@ pub fn topology(mesh: &Mesh) -> TopologyReport {
 mod tests {
     use super::*;
 
-    fn tetra() -> Mesh {
-        Mesh::new(
-            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]],
-            vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
-        )
-        .unwrap()
-    }
+    use crate::mesh::tetrahedron as tetra;
 
     #[test]
     fn closed_tetrahedron() {

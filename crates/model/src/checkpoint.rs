@@ -141,16 +141,7 @@ mod tests {
     use candle_nn::VarBuilder;
 
     fn tiny() -> Config {
-        Config {
-            d_model: 32,
-            heads: 2,
-            depth: [2, 2, 2],
-            ctx_dim: 32,
-            latents: 4,
-            points: 16,
-            encoder_layers: 1,
-            ..Config::tiny()
-        }
+        Config::micro()
     }
 
     fn saved(dir: &Path) -> (std::path::PathBuf, VarMap) {

@@ -129,6 +129,24 @@ impl Config {
 
     pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
 
+    /// A very small network for unit tests (windows of 1 and 2 faces, condition every 2nd block).
+    #[cfg(test)]
+    pub(crate) fn micro() -> Config {
+        Config {
+            name: "micro".into(),
+            d_model: 32,
+            heads: 2,
+            depth: [2, 2, 2],
+            ctx_dim: 32,
+            latents: 4,
+            points: 16,
+            encoder_layers: 1,
+            condition_interval: 2,
+            windows: Windows { token: Some(1), vertex: Some(2), face: None },
+            ..Config::tiny()
+        }
+    }
+
     /// Parse JSON or TOML (by content: JSON starts with `{`).
     pub fn from_str_any(text: &str) -> Result<Config> {
         let cfg: Config = if text.trim_start().starts_with('{') {

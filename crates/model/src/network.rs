@@ -2,7 +2,7 @@
 //! embedding, an hourglass over token → vertex → face levels and back, the logit head and the
 //! detached classifier head φ.
 
-use candle_core::{DType, Device, Module, Tensor};
+use candle_core::{Device, Module, Tensor};
 use candle_nn::{Embedding, VarBuilder};
 
 use crate::attention::Window;
@@ -197,31 +197,16 @@ impl TssrNet {
     pub fn context_tokens(&self, latents: &Tensor, t: &Tensor, task: Task) -> Result<Tensor> {
         self.context.tokens(latents, t, task)
     }
-
-    pub fn dtype(&self) -> DType {
-        self.embed.embeddings().dtype()
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::IndexOp;
+    use candle_core::{DType, IndexOp};
     use candle_nn::{Optimizer, VarMap};
 
     fn micro() -> Config {
-        Config {
-            d_model: 32,
-            heads: 2,
-            depth: [2, 2, 2],
-            ctx_dim: 32,
-            latents: 4,
-            points: 16,
-            encoder_layers: 1,
-            condition_interval: 2,
-            windows: crate::config::Windows { token: Some(1), vertex: Some(2), face: None },
-            ..Config::tiny()
-        }
+        Config::micro()
     }
 
     fn build(cfg: &Config) -> (VarMap, TssrNet) {

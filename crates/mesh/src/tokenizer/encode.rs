@@ -185,13 +185,7 @@ mod tests {
         TokenizerOptions { vocab: Vocab::new(bins).unwrap(), up: UpAxis::Z, normalize: true }
     }
 
-    fn tetra() -> Mesh {
-        Mesh::new(
-            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]],
-            vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
-        )
-        .unwrap()
-    }
+    use crate::mesh::tetrahedron as tetra;
 
     #[test]
     fn golden_tetrahedron() {
