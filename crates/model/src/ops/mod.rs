@@ -6,7 +6,7 @@
 pub mod rms_norm;
 pub mod rope;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{CpuStorage, DType, Device, Layout, Tensor};
 
 /// Whether the fused CPU kernels apply to `x` (f32, contiguous, on the CPU).
 fn fused_applies(x: &Tensor) -> bool {
@@ -16,4 +16,13 @@ fn fused_applies(x: &Tensor) -> bool {
 /// Rows per parallel task for `n` rows of `d` values: about 32k values a task.
 fn rows_per_task(d: usize) -> usize {
     (32_768 / d.max(1)).max(1)
+}
+
+/// The f32 values of a contiguous CPU storage, or an error naming the op.
+fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    let data = s.as_slice::<f32>()?;
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("fused op: input must be contiguous"),
+    }
 }

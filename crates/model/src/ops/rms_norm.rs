@@ -4,15 +4,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, D};
 use rayon::prelude::*;
 
-use super::{fused_applies, rows_per_task};
-
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    let data = s.as_slice::<f32>()?;
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("rms-norm: input must be contiguous"),
-    }
-}
+use super::{contiguous_f32 as slice, fused_applies, rows_per_task};
 
 struct RmsNormOp {
     eps: f32,

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::rows_per_task;
+use super::{contiguous_f32, rows_per_task};
 
 /// Host copies of a `[S, hd]` cos/sin table (each angle repeated in both halves).
 #[derive(Clone, Debug)]
@@ -29,9 +29,7 @@ impl CustomOp1 for RopeOp {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let data = s.as_slice::<f32>()?;
-        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("rope: input must be contiguous") };
-        let x = &data[a..b];
+        let x = contiguous_f32(s, l)?;
         let HostTable { cos, sin, len, hd } = &self.table;
         let (len, hd, half) = (*len, *hd, *hd / 2);
         let dims = l.dims();
