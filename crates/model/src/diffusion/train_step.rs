@@ -166,3 +166,63 @@ pub fn train_step(
     out.grad_norm = opt.step(&grads)?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::diffusion::optim::AdamWConfig;
+    use candle_core::DType;
+    use candle_nn::{VarBuilder, VarMap};
+    use rand::SeedableRng;
+    use tssr_mesh::pointcloud::sample_surface;
+    use tssr_mesh::shapes::{generate, ShapeOptions};
+    use tssr_mesh::tokenizer::{tokenize, TokenizerOptions, UpAxis, Vocab};
+
+    fn batch(cfg: &Config) -> Batch {
+        let vocab = Vocab::new(cfg.bins).unwrap();
+        let opts = ShapeOptions { max_faces: 40, ..Default::default() };
+        let shapes: Vec<_> = (0..2).map(|s| generate(s, &opts).mesh).collect();
+        let toks: Vec<_> = shapes
+            .iter()
+            .map(|m| tokenize(m, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true }).unwrap().tokens)
+            .collect();
+        let clouds: Vec<_> = shapes.iter().map(|m| sample_surface(m, cfg.points, 0).unwrap()).collect();
+        let items: Vec<_> = toks.iter().zip(&clouds).collect();
+        Batch::new(&items, vocab, &Device::Cpu).unwrap()
+    }
+
+    /// One step changes the weights and lowers the loss of the same noised batch.
+    #[test]
+    fn one_step_lowers_the_loss_on_a_fixed_batch() {
+        let cfg = Config::micro();
+        let vm = VarMap::new();
+        let net = TssrNet::new(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+        let b = batch(&cfg);
+        let mut opt = AdamW::new(&vm, AdamWConfig { lr: 1e-3, warmup: 1, ..Default::default() }).unwrap();
+        let before: Vec<f32> = vm.all_vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        let opts = TrainOptions::default();
+        let first = train_step(&net, &b, &mut opt, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9)).unwrap();
+        let after: Vec<f32> = vm.all_vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        assert_ne!(before, after, "the step must change the weights");
+        let second = train_step(&net, &b, &mut opt, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9)).unwrap();
+        assert!(second.total < first.total, "{} → {}", first.total, second.total);
+        for l in [first.mask, first.uniform, first.phi, first.connection] {
+            assert!(l.is_finite() && l >= 0.0, "{first:?}");
+        }
+        assert!(first.connection > 0.0, "shared vertices exist, so L_connection is active");
+    }
+
+    #[test]
+    fn mask_only_skips_the_refiner_losses() {
+        let cfg = Config::micro();
+        let vm = VarMap::new();
+        let net = TssrNet::new(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+        let mut opt = AdamW::new(&vm, AdamWConfig::default()).unwrap();
+        let opts = TrainOptions { refiner: false, connection_loss: false, ..Default::default() };
+        let l =
+            train_step(&net, &batch(&cfg), &mut opt, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1)).unwrap();
+        assert_eq!((l.uniform, l.phi, l.connection), (0.0, 0.0, 0.0));
+        assert!((l.total - l.mask).abs() < 1e-9);
+    }
+}
