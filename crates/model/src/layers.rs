@@ -93,7 +93,7 @@ impl Module for SwiGlu {
         // `narrow` pads each gradient back to the full width, which costs more than the second matmul saves.
         let g = self.gate.forward(x)?;
         let u = self.up.forward(x)?;
-        self.down.forward(&(candle_nn::ops::silu(&g)? * u)?)
+        self.down.forward(&crate::ops::swiglu::swiglu(&g, &u)?)
     }
 }
 

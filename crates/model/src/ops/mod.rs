@@ -5,6 +5,7 @@
 
 pub mod rms_norm;
 pub mod rope;
+pub mod swiglu;
 
 use candle_core::{CpuStorage, DType, Device, Layout, Tensor};
 
