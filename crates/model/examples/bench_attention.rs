@@ -8,7 +8,14 @@
 //! 8 faces at the token level (9 positions per face). The plain path is skipped where its
 //! `[B, H, S, S]` scores would not fit comfortably in memory. GFLOP/s count the useful work of the
 //! visible (query, key) pairs: forward 4·D per pair, backward 2.5× that (the FlashAttention-2
-//! paper's convention); the GF/s columns are the fused kernel's. `bench_attention_torch.py` next to
+//! paper's convention); the GF/s columns are the fused kernel's. "f+b floor" is the same
+//! forward + backward harness (fresh variables, `Σ out ⊙ w`, candle's backprop and its gradient
+//! accumulation) around a trivial op, `q + k + v`: the part of "f+b" that is not attention.
+//!
+//! Every candle op allocates its result, and first-touch page faults on fresh memory are costly
+//! (more so with several threads, and under memory-cgroup accounting): with glibc, run with
+//! `GLIBC_TUNABLES=glibc.malloc.hugetlb=1` so large allocations use transparent huge pages; on the
+//! development machine that made windowed attention at S = 18000 3× faster end to end. `bench_attention_torch.py` next to
 //! this file measures PyTorch's `scaled_dot_product_attention` at the same sizes.
 
 use std::time::{Duration, Instant};
@@ -31,7 +38,7 @@ fn main() -> Result<()> {
     let (b, h, d, faces) = (num(1, 2), num(2, 4), num(3, 64), num(4, 8));
     println!("B={b} H={h} D={d}, threads={}, times: best of ≥ 3 runs, ms", rayon::current_num_threads());
     println!(
-        "{:>6} {:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} | {:>7} {:>7} | {:>9}",
+        "{:>6} {:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7} {:>7} | {:>9}",
         "S",
         "window",
         "plain fwd",
@@ -40,6 +47,7 @@ fn main() -> Result<()> {
         "plain f+b",
         "fused f+b",
         "speedup",
+        "f+b floor",
         "GF/s f",
         "GF/s fb",
         "max diff"
@@ -66,6 +74,11 @@ fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Resu
     let fb_flop = fwd_flop * 3.5;
 
     let plain_fits = b * h * s * s * 4 <= PLAIN_SCORES_LIMIT;
+    // The fused path first: the plain path's multi-GB score tensors leave the allocator and the
+    // kernel's page reclaim busy for a while, which would slow down whatever is timed next.
+    let fused_fwd = time(|| forward(fused_attention, &q, &k, &v, &spec))?;
+    let fused_fb = time(|| fwd_bwd(fused_attention, &q, &k, &v, &spec))?;
+    let floor = time(|| fwd_bwd(|q, k, v, _| (q + k)? + v, &q, &k, &v, &spec))?;
     let fused_out = fused_attention(&q, &k, &v, &spec)?;
     let (plain_fwd, plain_fb, diff) = if plain_fits {
         let plain_out = plain_attention(&q, &k, &v, &spec)?;
@@ -78,8 +91,6 @@ fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Resu
     } else {
         (None, None, None)
     };
-    let fused_fwd = time(|| forward(fused_attention, &q, &k, &v, &spec))?;
-    let fused_fb = time(|| fwd_bwd(fused_attention, &q, &k, &v, &spec))?;
 
     let ms = |t: Option<Duration>| t.map_or("—".to_string(), |t| format!("{:.1}", t.as_secs_f64() * 1e3));
     let ratio = |p: Option<Duration>, f: Duration| {
@@ -87,13 +98,14 @@ fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Resu
     };
     let window = window.map_or("full".to_string(), |w| format!("{} faces", w.faces));
     println!(
-        "{s:>6} {window:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} | {:>7.1} {:>7.1} | {:>9}",
+        "{s:>6} {window:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7.1} {:>7.1} | {:>9}",
         ms(plain_fwd),
         ms(Some(fused_fwd)),
         ratio(plain_fwd, fused_fwd),
         ms(plain_fb),
         ms(Some(fused_fb)),
         ratio(plain_fb, fused_fb),
+        ms(Some(floor)),
         fwd_flop / fused_fwd.as_secs_f64() / 1e9,
         fb_flop / fused_fb.as_secs_f64() / 1e9,
         diff.map_or("—".to_string(), |x| format!("{x:.1e}")),

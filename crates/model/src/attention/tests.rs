@@ -215,6 +215,8 @@ fn bad_inputs_are_errors() {
         let mask_f32 = length_mask(&[30, 30], 30).to_dtype(DType::F32).unwrap();
         assert!(f(&q, &k, &v, &spec.with_key_mask(Some(&mask_f32))).is_err());
         assert!(f(&q, &k, &v, &spec.with_window(Some(Window::new(2, 0, 9)))).is_err());
+        let no_keys = Tensor::zeros((2, 2, 0, 16), DType::F32, &Device::Cpu).unwrap();
+        assert!(f(&q, &no_keys, &no_keys, &spec).is_err());
     }
 }
 
