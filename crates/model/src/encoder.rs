@@ -1,7 +1,7 @@
 //! The context c (method.md §3): a Perceiver point encoder, a time-step embedding and a task-flag
 //! embedding, concatenated into `[B, L + 2, d_ctx]` context tokens.
 
-use candle_core::{DType, Device, Module, Tensor, D};
+use candle_core::{DType, Module, Tensor, D};
 use candle_nn::{Embedding, VarBuilder};
 
 use crate::block::{Attention, Side};
@@ -159,9 +159,4 @@ impl Context {
         let time = self.time.forward(t)?.unsqueeze(1)?; // [B, 1, d_ctx]
         Ok(Tensor::cat(&[latents, &time, &flag], 1)?)
     }
-}
-
-/// Convenience: a `[B]` time tensor.
-pub fn times(t: &[f32], device: &Device) -> Result<Tensor> {
-    Ok(Tensor::from_slice(t, t.len(), device)?)
 }

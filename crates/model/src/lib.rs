@@ -15,6 +15,8 @@ pub mod network;
 pub mod ops;
 pub mod params;
 pub mod rope;
+#[cfg(test)]
+mod test_util;
 
 pub use config::Config;
 pub use error::{ModelError, Result};

@@ -266,11 +266,11 @@ mod tests {
             let batched = run(&net, &x, Some(&valid), &pts);
             let got = batched.logits.i((0, 0..9 * n_a)).unwrap();
             let want = alone.logits.i(0).unwrap();
-            let diff: f32 = (got - want).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            let diff = crate::test_util::max_abs_diff(&got, &want);
             assert!(diff < 1e-4, "windows {windows:?}: padding changed real logits by {diff}");
             let cg = batched.confidence.unwrap().i((0, 0..9 * n_a)).unwrap();
             let cw = alone.confidence.unwrap().i(0).unwrap();
-            let diff: f32 = (cg - cw).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            let diff = crate::test_util::max_abs_diff(&cg, &cw);
             assert!(diff < 1e-4, "padding changed φ by {diff}");
         }
     }

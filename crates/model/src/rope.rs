@@ -201,7 +201,7 @@ mod tests {
         };
         let ((y1, g1), (y2, g2)) = (run(true), run(false));
         for (a, b) in [(y1, y2), (g1, g2)] {
-            let diff: f32 = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            let diff = crate::test_util::max_abs_diff(&a, &b);
             assert!(diff < 1e-5, "{diff}");
         }
     }

@@ -3,9 +3,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use tssr_mesh::io::read_points;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
-use tssr_mesh::PointCloud;
 
-use crate::input::{to_z_up, MeshInput, Up};
+use crate::input::{points_to_z_up, to_z_up, MeshInput, Up};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -36,12 +35,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let mesh = to_z_up(&a.input.read(&a.mesh)?, a.up.into())?;
     let points = match &a.points {
-        Some(p) => {
-            let c = read_points(p)?;
-            let up: tssr_mesh::tokenizer::UpAxis = a.up.into();
-            let rot = |v: &[f32; 3]| tssr_mesh::geom::to32(up.to_internal(tssr_mesh::geom::to64(*v)));
-            Some(PointCloud::new(c.points().iter().map(rot).collect(), Some(c.normals().iter().map(rot).collect()))?)
-        }
+        Some(p) => Some(points_to_z_up(&read_points(p)?, a.up.into())?),
         None => None,
     };
     let mut panels = Vec::new();

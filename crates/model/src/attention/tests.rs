@@ -3,6 +3,7 @@
 use candle_core::{DType, Device, Tensor, Var};
 
 use super::*;
+use crate::test_util::max_abs_diff;
 
 const TOL: f32 = 1e-4;
 
@@ -27,10 +28,6 @@ pub(super) fn tensor(shape: &[usize], seed: u64) -> Tensor {
 fn length_mask(lens: &[usize], sk: usize) -> Tensor {
     let values: Vec<u8> = lens.iter().flat_map(|&n| (0..sk).map(move |j| u8::from(j < n))).collect();
     Tensor::from_vec(values, (lens.len(), sk), &Device::Cpu).unwrap()
-}
-
-fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
 }
 
 fn assert_finite(t: &Tensor, what: &str) {

@@ -165,7 +165,7 @@ mod tests {
         let (y1, dx1, dg1) = run(&|x, g| rms_norm(x, g, 1e-6));
         let (y2, dx2, dg2) = run(&|x, g| rms_norm_composite(x, g, 1e-6));
         for (a, b, what) in [(y1, y2, "y"), (dx1, dx2, "dx"), (dg1, dg2, "dg")] {
-            let diff: f32 = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            let diff = crate::test_util::max_abs_diff(&a, &b);
             assert!(diff < 1e-4, "{what}: {diff}");
         }
     }

@@ -121,7 +121,7 @@ mod tests {
             [y, gr.get(g.as_tensor()).unwrap().clone(), gr.get(u.as_tensor()).unwrap().clone()]
         };
         for (a, b) in run(true).into_iter().zip(run(false)) {
-            let diff: f32 = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+            let diff = crate::test_util::max_abs_diff(&a, &b);
             assert!(diff < 1e-4, "{diff}");
         }
     }
