@@ -38,6 +38,8 @@ enum Command {
     Render(commands::render::Args),
     /// Describe a model config (resolved, with parameter counts) or a checkpoint.
     Info(commands::info::Args),
+    /// Train a model (method.md §4): procedural shapes and/or mesh folders; checkpoints; --resume.
+    Train(Box<commands::train::Args>),
     /// The main job on built-in data: shapes and example meshes through the whole pipeline.
     Demo(commands::demo::Args),
     /// Benchmarks (numbers for the notes; not tests).
@@ -45,7 +47,17 @@ enum Command {
     Bench(commands::bench::Bench),
 }
 
+/// mimalloc's `mi_option_purge_delay` (index 15 of `mi_option_e` in mimalloc.h, v2 and v3).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
 fn main() -> ExitCode {
+    // Never hand freed pages back to the OS: candle frees and re-allocates the same large buffers
+    // every step, and each purge makes the next step fault and zero them again (12 % of a training
+    // step at 100 faces; `MIMALLOC_PURGE_DELAY` in the environment still overrides this).
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        // SAFETY: sets a plain integer option; mimalloc reads options atomically.
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+    }
     let cli = Cli::parse(); // usage errors exit with 2
     let result = match cli.command {
         Command::Inspect(a) => commands::inspect::run(a),
@@ -56,6 +68,7 @@ fn main() -> ExitCode {
         Command::Shapes(a) => commands::shapes::run(a),
         Command::Render(a) => commands::render::run(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Train(a) => commands::train::run(*a),
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };

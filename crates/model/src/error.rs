@@ -13,6 +13,8 @@ pub enum ModelError {
     Candle(#[from] candle_core::Error),
     #[error(transparent)]
     Mesh(#[from] tssr_mesh::MeshError),
+    #[error(transparent)]
+    File(#[from] tssr_mesh::FileError),
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
 }

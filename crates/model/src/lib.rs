@@ -6,10 +6,12 @@ pub mod attention;
 pub mod block;
 pub mod checkpoint;
 pub mod config;
+pub mod data;
 pub mod diffusion;
 pub mod encoder;
 pub mod error;
 pub mod flops;
+pub mod init;
 pub mod layers;
 pub mod network;
 pub mod ops;
@@ -17,6 +19,7 @@ pub mod params;
 pub mod rope;
 #[cfg(test)]
 mod test_util;
+pub mod trainer;
 
 pub use config::Config;
 pub use error::{ModelError, Result};

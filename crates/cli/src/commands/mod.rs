@@ -9,6 +9,7 @@ pub mod render;
 pub mod sample;
 pub mod shapes;
 pub mod tokenize;
+pub mod train;
 
 use std::path::Path;
 

@@ -39,6 +39,7 @@
 
 mod camera;
 mod font;
+mod plot;
 mod raster;
 mod sheet;
 
@@ -50,6 +51,7 @@ use crate::atomic::write_atomic;
 use crate::error::{FileError, MeshError};
 use crate::{Mesh, PointCloud};
 
+pub use plot::{line_chart, Series};
 pub use sheet::{render_item, render_mesh, render_panels, render_points};
 
 /// The most views a sheet shows.

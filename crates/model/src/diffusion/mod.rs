@@ -5,7 +5,9 @@ pub mod batch;
 pub mod losses;
 pub mod noise;
 pub mod optim;
+pub mod sampler;
 pub mod train_step;
 
 pub use batch::Batch;
+pub use sampler::{sample, Method, SamplerOptions, StepReport};
 pub use train_step::{train_step, StepLosses, TrainOptions};

@@ -1,0 +1,271 @@
+//! Inference (method.md §5): the hybrid sampler of Algorithm 2 (sculptor, refiner, φ re-masking) and
+//! the mask-only sampler (the sculptor alone with low-confidence unmasking) it is ablated against.
+
+use candle_core::{DType, Device, Tensor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tssr_mesh::tokenizer::{FaceCount, TokenSeq, Vocab};
+use tssr_mesh::PointCloud;
+
+use super::noise::kappa;
+use crate::encoder::Task;
+use crate::error::{ModelError, Result};
+use crate::network::{LevelInputs, TssrNet};
+
+/// Which sampler.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Algorithm 2: sculptor → refiner → φ re-masking.
+    #[default]
+    Hybrid,
+    /// The sculptor alone, unmasking its most confident predictions on the κ schedule.
+    MaskOnly,
+}
+
+/// Sampler settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SamplerOptions {
+    pub method: Method,
+    /// T: denoising steps.
+    pub steps: usize,
+    /// σ: re-mask the refiner's tokens whose φ confidence is below this (hybrid only).
+    pub sigma: f64,
+    /// τ: 0 takes the argmax of the sculptor; > 0 samples from softmax(ℓ/τ).
+    pub temperature: f64,
+    pub seed: u64,
+}
+
+impl Default for SamplerOptions {
+    fn default() -> Self {
+        SamplerOptions { method: Method::Hybrid, steps: 50, sigma: 0.5, temperature: 0.0, seed: 0 }
+    }
+}
+
+/// What one step produced (for progress bars and `--save-steps`).
+pub struct StepReport<'a> {
+    /// 0-based step index k.
+    pub step: usize,
+    pub steps: usize,
+    /// The sequence after the step: the refiner's answer z before re-masking (hybrid), or the partly
+    /// unmasked x with [MASK] still in it (mask-only).
+    pub tokens: &'a [u32],
+    /// Positions left as [MASK] for the next step.
+    pub masked: usize,
+}
+
+/// The network's point-cloud input `[1, P, 6]` for `cloud` (in the unit frame), which must have
+/// exactly the config's point count ([`PointCloud`] holds only finite values).
+pub fn cloud_tensor(net: &TssrNet, cloud: &PointCloud, device: &Device) -> Result<Tensor> {
+    let p = net.config().points;
+    if cloud.len() != p {
+        return Err(ModelError::Input(format!("the model takes {p} points, got {}", cloud.len())));
+    }
+    let mut v = Vec::with_capacity(p * 6);
+    for (q, n) in cloud.points().iter().zip(cloud.normals()) {
+        v.extend_from_slice(q);
+        v.extend_from_slice(n);
+    }
+    Ok(Tensor::from_vec(v, (1, p, 6), device)?)
+}
+
+/// Decode one row of logits: argmax at τ = 0, else a Gumbel-max sample of softmax(ℓ/τ).
+fn decode_row(row: &[f32], temperature: f64, rng: &mut impl Rng) -> u32 {
+    let mut best = (f32::NEG_INFINITY, 0u32);
+    for (c, &l) in row.iter().enumerate() {
+        let score = if temperature > 0.0 {
+            let u: f32 = rng.random::<f32>().max(f32::MIN_POSITIVE);
+            l / temperature as f32 - (-u.ln()).ln()
+        } else {
+            l
+        };
+        if score > best.0 {
+            best = (score, c as u32);
+        }
+    }
+    best.1
+}
+
+/// Softmax probability of class `c` in `row`.
+fn prob_of(row: &[f32], c: u32) -> f32 {
+    let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let z: f32 = row.iter().map(|&l| (l - m).exp()).sum();
+    (row[c as usize] - m).exp() / z
+}
+
+/// Generate `faces` faces for `cloud`: exactly 9N coordinate tokens after exactly `opts.steps` steps.
+pub fn sample(
+    net: &TssrNet,
+    cloud: &PointCloud,
+    faces: FaceCount,
+    opts: &SamplerOptions,
+    mut on_step: impl FnMut(&StepReport<'_>),
+) -> Result<TokenSeq> {
+    let cfg = net.config();
+    if faces.get() > cfg.max_faces {
+        return Err(ModelError::Input(format!(
+            "{} faces asked for; this model is trained for at most {}",
+            faces.get(),
+            cfg.max_faces
+        )));
+    }
+    if opts.steps == 0 {
+        return Err(ModelError::Input("the sampler needs at least 1 step".into()));
+    }
+    if !(opts.sigma.is_finite() && opts.temperature.is_finite() && opts.temperature >= 0.0) {
+        return Err(ModelError::Input(format!("bad sampler settings: σ {} τ {}", opts.sigma, opts.temperature)));
+    }
+    let device = Device::Cpu;
+    let vocab = Vocab::new(cfg.bins)?;
+    let v = cfg.bins as usize;
+    let s = faces.tokens();
+    let points = cloud_tensor(net, cloud, &device)?;
+    let latents = net.context.encoder.forward(&points)?;
+    let levels = LevelInputs::new(cfg, s, None, &device)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mask = vocab.mask();
+    let t_steps = opts.steps;
+
+    let logits_of = |x: &[u32], t: f64, task: Task, conf: bool| -> Result<(Vec<f32>, Option<Vec<f32>>)> {
+        let ctx = net.context_tokens(&latents, &Tensor::new(&[t as f32], &device)?, task)?;
+        let o = net.forward(&Tensor::from_vec(x.to_vec(), (1, s), &device)?, &levels, &ctx, conf)?;
+        let l: Vec<f32> = o.logits.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+        let c = match o.confidence {
+            Some(c) => Some(c.flatten_all()?.to_vec1()?),
+            None => None,
+        };
+        Ok((l, c))
+    };
+
+    let mut x = vec![mask; s];
+    for k in 0..t_steps {
+        let t = k as f64 / t_steps as f64;
+        // The most positions that may stay masked after step k (0 after the last step).
+        let cap = if k + 1 == t_steps {
+            0
+        } else {
+            (s as f64 * (1.0 - kappa((k + 1) as f64 / t_steps as f64))).floor() as usize
+        };
+        match opts.method {
+            Method::Hybrid => {
+                // Line 1: y = x, masked positions filled by the sculptor (skipped when nothing is masked:
+                // then y = x).
+                let mut y = x.clone();
+                if x.contains(&mask) {
+                    let (lm, _) = logits_of(&x, t, Task::Sculptor, false)?;
+                    for i in 0..s {
+                        if x[i] == mask {
+                            y[i] = decode_row(&lm[i * v..(i + 1) * v], opts.temperature, &mut rng);
+                        }
+                    }
+                }
+                // Line 2: the refiner's answer z and its confidence p = sigmoid(φ).
+                let (lu, phi) = logits_of(&y, t, Task::Refiner, true)?;
+                let z: Vec<u32> = (0..s).map(|i| decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng)).collect();
+                let phi = phi.expect("asked for φ");
+                // Line 3: re-mask where p < σ, the least confident first, at most `cap`.
+                let mut unsure: Vec<(f32, usize)> = (0..s)
+                    .map(|i| (1.0 / (1.0 + (-phi[i]).exp()), i))
+                    .filter(|&(p, _)| (p as f64) < opts.sigma)
+                    .collect();
+                unsure.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                unsure.truncate(cap);
+                on_step(&StepReport { step: k, steps: t_steps, tokens: &z, masked: unsure.len() });
+                x = z;
+                for &(_, i) in &unsure {
+                    x[i] = mask;
+                }
+            }
+            Method::MaskOnly => {
+                let (lm, _) = logits_of(&x, t, Task::Sculptor, false)?;
+                let mut cands: Vec<(f32, usize, u32)> = (0..s)
+                    .filter(|&i| x[i] == mask)
+                    .map(|i| {
+                        let row = &lm[i * v..(i + 1) * v];
+                        let c = decode_row(row, opts.temperature, &mut rng);
+                        (prob_of(row, c), i, c)
+                    })
+                    .collect();
+                // Unmask the most confident until only `cap` stay masked.
+                cands.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                let unmask = cands.len().saturating_sub(cap);
+                for &(_, i, c) in &cands[..unmask] {
+                    x[i] = c;
+                }
+                on_step(&StepReport { step: k, steps: t_steps, tokens: &x, masked: cands.len() - unmask });
+            }
+        }
+    }
+    debug_assert!(!x.contains(&mask));
+    Ok(TokenSeq::new(x)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::init::seeded_network;
+    use tssr_mesh::pointcloud::sample_surface;
+
+    fn setup() -> (TssrNet, PointCloud) {
+        let cfg = Config { max_faces: 20, ..Config::micro() };
+        let (_, net) = seeded_network(&cfg, 5, &Device::Cpu).unwrap();
+        let m = tssr_mesh::shapes::generate(0, &Default::default()).mesh;
+        let t = tssr_mesh::tokenizer::tokenize(
+            &m,
+            &tssr_mesh::tokenizer::TokenizerOptions {
+                vocab: Vocab::new(cfg.bins).unwrap(),
+                up: tssr_mesh::tokenizer::UpAxis::Z,
+                normalize: true,
+            },
+        )
+        .unwrap();
+        let cloud = sample_surface(&t.frame.mesh_to_unit(&m).unwrap(), cfg.points, 1).unwrap();
+        (net, cloud)
+    }
+
+    #[test]
+    fn every_sampler_ends_in_t_steps_with_9n_coordinates() {
+        let (net, cloud) = setup();
+        let vocab = Vocab::new(net.config().bins).unwrap();
+        for method in [Method::Hybrid, Method::MaskOnly] {
+            for (sigma, temperature) in [(0.0, 0.0), (0.9, 0.0), (1.1, 1.0)] {
+                let opts = SamplerOptions { method, steps: 4, sigma, temperature, seed: 2 };
+                let mut seen = Vec::new();
+                let out =
+                    sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |r| seen.push((r.step, r.masked))).unwrap();
+                assert_eq!(out.len(), 45);
+                assert!(out.as_slice().iter().all(|&t| vocab.is_coord(t)), "{method:?} σ {sigma}");
+                assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
+                assert_eq!(seen.last().unwrap().1, 0, "nothing stays masked at the end");
+                if method == Method::Hybrid && sigma == 0.0 {
+                    assert!(seen.iter().all(|s| s.1 == 0), "σ = 0 re-masks nothing: {seen:?}");
+                }
+                // The κ cap: after step k at most ⌊S(1 − κ((k+1)/T))⌋ stay masked.
+                for &(k, m) in &seen {
+                    assert!(m <= (45.0 * (1.0 - kappa((k + 1) as f64 / 4.0))).floor() as usize);
+                }
+                // Seeded: the same settings give the same mesh.
+                let again = sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |_| {}).unwrap();
+                assert_eq!(out, again);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_requests_are_refused() {
+        let (net, cloud) = setup();
+        let opts = SamplerOptions::default();
+        let e = sample(&net, &cloud, FaceCount::new(21).unwrap(), &opts, |_| {}).err().unwrap().to_string();
+        assert!(e.contains("at most 20"), "{e}");
+        let e = sample(&net, &cloud, FaceCount::new(2).unwrap(), &SamplerOptions { steps: 0, ..opts }, |_| {})
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("1 step"), "{e}");
+        let few = PointCloud::new(cloud.points()[..3].to_vec(), Some(cloud.normals()[..3].to_vec())).unwrap();
+        let e = sample(&net, &few, FaceCount::new(2).unwrap(), &opts, |_| {}).err().unwrap().to_string();
+        assert!(e.contains("points"), "{e}");
+    }
+}

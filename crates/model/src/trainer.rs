@@ -1,0 +1,308 @@
+//! A training run (method.md §4, Algorithm 1 over the data stream): the network, the optimiser, the
+//! data stream and the step counter, with checkpoints that hold all of it, so a resumed run continues
+//! bit-identically — the batch of a step and its noise are functions of `(seed, step)`, and the
+//! weights and AdamW moments are saved exactly.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tssr_mesh::tokenizer::Vocab;
+
+use crate::checkpoint::{self, varmap_tensors};
+use crate::config::Config;
+use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item};
+use crate::diffusion::batch::Batch;
+use crate::diffusion::losses::{mask_f32, weighted_cross_entropy};
+use crate::diffusion::noise::mask_noise;
+use crate::diffusion::optim::{AdamW, AdamWConfig};
+use crate::diffusion::{train_step, StepLosses, TrainOptions};
+use crate::encoder::Task;
+use crate::error::{ModelError, Result};
+use crate::init::seeded_network;
+use crate::network::{LevelInputs, TssrNet};
+
+const TAG_NOISE: u64 = 6;
+const TAG_INIT: u64 = 7;
+const TAG_VALIDATION: u64 = 8;
+
+/// Metadata keys of a training checkpoint.
+const KEY_STEP: &str = "step";
+const KEY_SETTINGS: &str = "train_settings";
+const KEY_WALL: &str = "train_wall_s";
+
+/// Everything that decides a run besides the network config (stored in every checkpoint).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainSettings {
+    pub seed: u64,
+    pub data: DataOptions,
+    pub optim: AdamWConfig,
+    pub losses: TrainOptions,
+    /// Held-out validation shapes scored by [`Trainer::validate`].
+    pub validation_items: usize,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        TrainSettings {
+            seed: 0,
+            data: DataOptions::default(),
+            optim: AdamWConfig { lr: 1e-4, warmup: 500, ..Default::default() },
+            losses: TrainOptions::default(),
+            validation_items: 16,
+        }
+    }
+}
+
+/// Validation of the sculptor on held-out shapes: masked-token CE and accuracy at fixed t.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Validation {
+    pub mask_loss: f64,
+    pub masked_accuracy: f64,
+}
+
+/// A run in memory.
+pub struct Trainer {
+    config: Config,
+    settings: TrainSettings,
+    varmap: VarMap,
+    net: TssrNet,
+    opt: AdamW,
+    data: Dataset,
+    scans: Vec<(PathBuf, FolderScan)>,
+    validation: Vec<Item>,
+    device: Device,
+    /// Training wall time of earlier sessions of this run, seconds.
+    wall_before: f64,
+}
+
+impl Trainer {
+    /// A fresh run: weights drawn from the seed.
+    pub fn new(config: Config, settings: TrainSettings, device: &Device) -> Result<Trainer> {
+        config.validate()?;
+        if settings.data.max_faces > config.max_faces {
+            return Err(ModelError::Input(format!(
+                "the data's face limit {} is over the config's max_faces {}",
+                settings.data.max_faces, config.max_faces
+            )));
+        }
+        let (varmap, net) = seeded_network(&config, derive(settings.seed, TAG_INIT, 0), device)?;
+        Trainer::assemble(config, settings, varmap, net, device, 0.0)
+    }
+
+    fn assemble(
+        config: Config,
+        settings: TrainSettings,
+        varmap: VarMap,
+        net: TssrNet,
+        device: &Device,
+        wall_before: f64,
+    ) -> Result<Trainer> {
+        let vocab = Vocab::new(config.bins)?;
+        let (data, scans) = Dataset::new(settings.data.clone(), settings.seed, vocab, config.points)?;
+        let opt = AdamW::new(&varmap, settings.optim)?;
+        let limit = settings.data.max_faces;
+        let validation = (0..settings.validation_items as u64)
+            .map(|i| data.shape_item(validation_seed(i), derive(settings.seed, TAG_VALIDATION, i), limit))
+            .collect::<Result<_>>()?;
+        Ok(Trainer { config, settings, varmap, net, opt, data, scans, validation, device: device.clone(), wall_before })
+    }
+
+    /// Continue the run saved at `path` (weights, optimiser state, step, settings).
+    pub fn resume(path: &Path, device: &Device) -> Result<Trainer> {
+        let loaded = checkpoint::load(path, device, &[AdamW::PREFIX])?;
+        let bad = |p: String| ModelError::Checkpoint { path: path.display().to_string(), problem: p };
+        let settings: TrainSettings = serde_json::from_str(
+            loaded
+                .metadata
+                .get(KEY_SETTINGS)
+                .ok_or_else(|| bad("no training settings: not a training checkpoint".into()))?,
+        )
+        .map_err(|e| bad(format!("training settings: {e}")))?;
+        let step: u64 = loaded
+            .metadata
+            .get(KEY_STEP)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| bad("no step in the metadata".into()))?;
+        let wall: f64 = loaded.metadata.get(KEY_WALL).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+        let net = TssrNet::new(
+            &loaded.config,
+            candle_nn::VarBuilder::from_varmap(&loaded.varmap, candle_core::DType::F32, device),
+        )?;
+        let mut t = Trainer::assemble(loaded.config, settings, loaded.varmap, net, device, wall)?;
+        t.opt.load_state(&loaded.extra, step).map_err(|e| bad(e.to_string()))?;
+        Ok(t)
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+    pub fn settings(&self) -> &TrainSettings {
+        &self.settings
+    }
+    pub fn net(&self) -> &TssrNet {
+        &self.net
+    }
+    pub fn varmap(&self) -> &VarMap {
+        &self.varmap
+    }
+    /// Folder scans (for the log).
+    pub fn scans(&self) -> &[(PathBuf, FolderScan)] {
+        &self.scans
+    }
+    /// Steps completed.
+    pub fn step_count(&self) -> u64 {
+        self.opt.steps()
+    }
+    /// The face limit of the next step.
+    pub fn face_limit(&self) -> usize {
+        self.data.face_limit(self.step_count())
+    }
+    /// Training wall time of earlier sessions (seconds), as stored in the checkpoint resumed from.
+    pub fn wall_before(&self) -> f64 {
+        self.wall_before
+    }
+
+    /// One step of Algorithm 1 on the stream's batch for the current step.
+    pub fn step(&mut self) -> Result<StepLosses> {
+        let step = self.step_count();
+        let vocab = Vocab::new(self.config.bins)?;
+        let items = self.data.batch(step)?;
+        let pairs: Vec<_> = items.iter().map(|i| (&i.tokens, &i.cloud)).collect();
+        let batch = Batch::new(&pairs, vocab, &self.device)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
+        train_step(&self.net, &batch, &mut self.opt, &self.settings.losses, &mut rng)
+    }
+
+    /// Sculptor masked-token loss and accuracy on the held-out validation shapes, at t ∈ {¼, ½, ¾}
+    /// with fixed masks (no gradient, no update).
+    pub fn validate(&self) -> Result<Validation> {
+        validate(&self.net, &self.validation, self.settings.seed, &self.device)
+    }
+
+    /// Save the run (weights, optimiser moments, step, settings, wall time so far) atomically.
+    pub fn save(&self, path: &Path, wall_this_session: f64) -> Result<()> {
+        let mut tensors = varmap_tensors(&self.varmap);
+        tensors.extend(self.opt.state_tensors());
+        let md = BTreeMap::from([
+            (KEY_STEP.to_string(), self.step_count().to_string()),
+            (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
+            (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
+        ]);
+        checkpoint::save(path, &self.config, &tensors, &md)
+    }
+
+    /// Save the weights alone (an inference checkpoint, a third the size of a training one).
+    pub fn save_weights(&self, path: &Path, wall_this_session: f64) -> Result<()> {
+        let md = BTreeMap::from([
+            (KEY_STEP.to_string(), self.step_count().to_string()),
+            (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
+            (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
+        ]);
+        checkpoint::save(path, &self.config, &varmap_tensors(&self.varmap), &md)
+    }
+}
+
+/// See [`Trainer::validate`].
+pub fn validate(net: &TssrNet, items: &[Item], seed: u64, device: &Device) -> Result<Validation> {
+    let cfg = net.config();
+    let vocab = Vocab::new(cfg.bins)?;
+    let (mut loss, mut correct, mut masked_total, mut n) = (0.0, 0usize, 0usize, 0usize);
+    for (i, item) in items.iter().enumerate() {
+        let batch = Batch::new(&[(&item.tokens, &item.cloud)], vocab, device)?;
+        let latents = net.context.encoder.forward(&batch.points)?;
+        let levels = LevelInputs::new(cfg, batch.s, None, device)?;
+        for (j, t) in [0.25f64, 0.5, 0.75].into_iter().enumerate() {
+            let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, TAG_VALIDATION, (i * 3 + j) as u64));
+            let (x, masked) = mask_noise(&batch.x1, &batch.valid, t, vocab.mask(), &mut rng);
+            if !masked.iter().any(|&m| m) {
+                continue;
+            }
+            let tt = Tensor::new(&[t as f32], device)?;
+            let ctx = net.context_tokens(&latents, &tt, Task::Sculptor)?;
+            let logits = net.forward(&Tensor::from_vec(x, (1, batch.s), device)?, &levels, &ctx, false)?.logits;
+            let flat = logits.reshape((batch.s, cfg.bins as usize))?;
+            let target = Tensor::from_vec(batch.x1.clone(), batch.s, device)?;
+            loss += weighted_cross_entropy(&flat, &target, &mask_f32(&masked, device)?)?.to_scalar::<f32>()? as f64;
+            let pred: Vec<u32> = flat.argmax(1)?.to_vec1()?;
+            correct += (0..batch.s).filter(|&k| masked[k] && pred[k] == batch.x1[k]).count();
+            masked_total += masked.iter().filter(|&&m| m).count();
+            n += 1;
+        }
+    }
+    Ok(Validation { mask_loss: loss / n.max(1) as f64, masked_accuracy: correct as f64 / masked_total.max(1) as f64 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::max_abs_diff;
+
+    fn settings() -> TrainSettings {
+        TrainSettings {
+            seed: 3,
+            data: DataOptions { max_faces: 24, batch: 2, pool_batches: 2, ..Default::default() },
+            optim: AdamWConfig { lr: 1e-3, warmup: 2, ..Default::default() },
+            validation_items: 2,
+            ..Default::default()
+        }
+    }
+
+    fn micro() -> Config {
+        Config { points: 64, ..Config::micro() }
+    }
+
+    /// An interrupted run (save after 2 steps, resume, 2 more) ends with bit-identical weights and
+    /// optimiser state to an uninterrupted run of 4 steps.
+    #[test]
+    fn resume_is_bit_identical() {
+        let dev = Device::Cpu;
+        let mut full = Trainer::new(micro(), settings(), &dev).unwrap();
+        let mut losses_full = Vec::new();
+        for _ in 0..4 {
+            losses_full.push(full.step().unwrap().total);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let ck = dir.path().join("run.safetensors");
+        let mut first = Trainer::new(micro(), settings(), &dev).unwrap();
+        let mut losses_split = vec![first.step().unwrap().total, first.step().unwrap().total];
+        first.save(&ck, 1.5).unwrap();
+        drop(first);
+        let mut resumed = Trainer::resume(&ck, &dev).unwrap();
+        assert_eq!(resumed.step_count(), 2);
+        assert_eq!(resumed.wall_before(), 1.5);
+        for _ in 0..2 {
+            losses_split.push(resumed.step().unwrap().total);
+        }
+        assert_eq!(losses_full, losses_split);
+        let (a, b) = (varmap_tensors(full.varmap()), varmap_tensors(resumed.varmap()));
+        for (k, t) in &a {
+            assert_eq!(max_abs_diff(t, &b[k]), 0.0, "{k}");
+        }
+        let (ma, mb) = (full.opt.state_tensors(), resumed.opt.state_tensors());
+        for (k, t) in &ma {
+            assert_eq!(max_abs_diff(t, &mb[k]), 0.0, "{k}");
+        }
+        let v = resumed.validate().unwrap();
+        assert!(v.mask_loss.is_finite() && v.mask_loss > 0.0 && (0.0..=1.0).contains(&v.masked_accuracy), "{v:?}");
+    }
+
+    #[test]
+    fn an_inference_checkpoint_cannot_be_resumed_and_limits_are_checked() {
+        let dev = Device::Cpu;
+        let t = Trainer::new(micro(), settings(), &dev).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let w = dir.path().join("weights.safetensors");
+        t.save_weights(&w, 0.0).unwrap();
+        let e = Trainer::resume(&w, &dev).err().unwrap().to_string();
+        assert!(e.contains("weights.safetensors") && e.contains("optimizer state"), "{e}");
+        let too_big = TrainSettings { data: DataOptions { max_faces: 10_000, ..settings().data }, ..settings() };
+        let e = Trainer::new(micro(), too_big, &dev).err().unwrap().to_string();
+        assert!(e.contains("max_faces"), "{e}");
+    }
+}
