@@ -12,6 +12,8 @@ mod commands;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 mod input;
+mod model_args;
+mod report;
 
 #[derive(Parser)]
 #[command(name = "tssr", version, about = "TSSR: artist-style triangle meshes from point clouds (discrete diffusion)")]
@@ -40,6 +42,10 @@ enum Command {
     Info(commands::info::Args),
     /// Train a model (method.md §4): procedural shapes and/or mesh folders; checkpoints; --resume.
     Train(Box<commands::train::Args>),
+    /// Generate an N-face mesh for a mesh or point cloud (method.md §5, Algorithm 2).
+    Generate(Box<commands::generate::Args>),
+    /// Evaluate a model on held-out shapes or meshes (method.md §6): CSV, JSON, Markdown, HTML.
+    Eval(Box<commands::eval::Args>),
     /// The main job on built-in data: shapes and example meshes through the whole pipeline.
     Demo(commands::demo::Args),
     /// Benchmarks (numbers for the notes; not tests).
@@ -69,6 +75,8 @@ fn main() -> ExitCode {
         Command::Render(a) => commands::render::run(a),
         Command::Demo(a) => commands::demo::run(a),
         Command::Train(a) => commands::train::run(*a),
+        Command::Generate(a) => commands::generate::run(*a),
+        Command::Eval(a) => commands::eval::run(*a),
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };

@@ -131,3 +131,154 @@ fn sample_shapes_render() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
 }
+
+/// A micro config: the whole train → generate → eval path in seconds.
+const MICRO: &str = r#"
+name = "micro-test"
+bins = 32
+d_model = 32
+heads = 2
+depth = [2, 2, 2]
+condition_interval = 1
+ctx_dim = 32
+latents = 8
+points = 256
+encoder_layers = 1
+fourier_octaves = 4
+rope = "multi_level"
+rope_theta = 10000.0
+level_cross_attention = true
+max_faces = 30
+norm_eps = 1e-6
+
+[windows]
+token = 8
+vertex = 16
+"#;
+
+/// Train the micro model for `steps` steps into `run`.
+fn train_micro(d: &Path, run: &Path, steps: &str, extra: &[&str]) -> Output {
+    let cfg = d.join("micro.toml");
+    std::fs::write(&cfg, MICRO).unwrap();
+    let mut args = vec!["train", "--out", s(run), "--steps", steps, "--checkpoint-every", "1", "--val-every", "2"];
+    args.extend_from_slice(extra);
+    if !extra.contains(&"--resume") {
+        args.extend_from_slice(&[
+            "--config",
+            s(&cfg),
+            "--data",
+            "procedural",
+            "--max-faces",
+            "20",
+            "--batch",
+            "2",
+            "--validation-items",
+            "2",
+        ]);
+    }
+    tssr(&args)
+}
+
+#[test]
+fn train_resume_generate_and_eval() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = d.join("run");
+    let o = train_micro(d, &run, "2", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = run.join("checkpoint.safetensors");
+    for f in ["checkpoint.safetensors", "log.jsonl", "run.json", "loss.png"] {
+        assert!(run.join(f).exists(), "{f} missing");
+    }
+    // Resume continues from step 2; a settings flag with --resume is refused.
+    let o = train_micro(d, &run, "3", &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("from step 2"), "{}", stderr(&o));
+    let o = train_micro(d, &run, "4", &["--resume", "--lr", "0.1"]);
+    assert_ne!(o.status.code(), Some(0), "settings flags conflict with --resume");
+
+    // Generate from a mesh: exactly N faces before welding, the output and its extras written.
+    let tetra = tetra_obj(d);
+    let out = d.join("g.obj");
+    let png = d.join("g.png");
+    let steps = d.join("steps");
+    let o = tssr(&[
+        "generate",
+        "--checkpoint",
+        s(&ckpt),
+        "--input",
+        s(&tetra),
+        "--faces",
+        "6",
+        "--steps",
+        "3",
+        "--weld",
+        "0",
+        "--out",
+        s(&out),
+        "--render",
+        s(&png),
+        "--save-steps",
+        s(&steps),
+    ]);
+    let e = stderr(&o);
+    if o.status.success() {
+        assert!(e.contains("6 faces generated in 3 steps"), "{e}");
+        assert!(out.exists() && png.exists() && steps.is_dir());
+    } else {
+        // An untrained micro model may emit only degenerate faces: then it says so and writes nothing.
+        assert!(e.contains("collapsed"), "{e}");
+        assert!(!out.exists());
+    }
+
+    // Eval on two held-out shapes writes the report.
+    let rep = d.join("rep");
+    let o = tssr(&[
+        "eval",
+        "--checkpoint",
+        s(&ckpt),
+        "--data",
+        "procedural:2",
+        "--steps",
+        "2",
+        "--metric-points",
+        "500",
+        "--out",
+        s(&rep),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["report.md", "report.csv", "report.json", "index.html"] {
+        assert!(rep.join(f).exists(), "{f} missing");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(rep.join("report.json")).unwrap()).unwrap();
+    assert_eq!(v["summary"]["meshes"], 2);
+
+    // Refused requests: each a clear error, nothing written.
+    let garbage = d.join("garbage.safetensors");
+    std::fs::write(&garbage, b"not a checkpoint at all").unwrap();
+    let nan = d.join("nan.xyz");
+    std::fs::write(&nan, "0 0 0 0 0 1\nnan 1 0 0 0 1\n1 1 1 0 0 1\n").unwrap();
+    let bare = d.join("bare.xyz");
+    std::fs::write(&bare, "0 0 0\n1 0 0\n0 1 0\n0 0 1\n").unwrap();
+    let refused = d.join("refused.obj");
+    let missing = d.join("none.safetensors");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--checkpoint", s(&garbage), "--input", s(&tetra), "--faces", "5"], "garbage.safetensors"),
+        (vec!["--checkpoint", s(&missing), "--input", s(&tetra), "--faces", "5"], "none.safetensors"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&nan), "--faces", "5"], "nan.xyz"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&bare), "--faces", "5"], "no normals"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "0"], "--faces"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "31"], "at most 30"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "5", "--temperature=-1"], "temperature"),
+    ];
+    for (args, needle) in cases {
+        let mut full = vec!["generate", "--out", s(&refused)];
+        full.extend_from_slice(&args);
+        let o = tssr(&full);
+        let e = stderr(&o);
+        assert!(matches!(o.status.code(), Some(1) | Some(2)), "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: the error must say {needle:?}: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+        assert!(!refused.exists(), "{args:?} wrote an output");
+    }
+}

@@ -47,6 +47,13 @@ pub struct TrainSettings {
     pub validation_items: usize,
 }
 
+impl TrainSettings {
+    /// The settings a checkpoint was trained with, when its metadata holds them.
+    pub fn of_checkpoint(metadata: &BTreeMap<String, String>) -> Option<TrainSettings> {
+        serde_json::from_str(metadata.get(KEY_SETTINGS)?).ok()
+    }
+}
+
 impl Default for TrainSettings {
     fn default() -> Self {
         TrainSettings {

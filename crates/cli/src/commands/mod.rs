@@ -2,6 +2,8 @@ pub mod bench;
 pub mod bench_model;
 pub mod demo;
 pub mod detokenize;
+pub mod eval;
+pub mod generate;
 pub mod info;
 pub mod inspect;
 pub mod metrics;

@@ -26,7 +26,7 @@ pub struct FolderScan {
     pub items: Vec<FolderItem>,
     /// Files whose tokenized face count is over the limit (skipped).
     pub over_limit: usize,
-    /// Files in the held-out split (skipped for training; see [`is_held_out`]).
+    /// Files in the other part of the split (see [`Split`]).
     pub held_out: usize,
     /// Files that could not be read or are not valid meshes: `path: problem`.
     pub unreadable: Vec<String>,
@@ -46,6 +46,24 @@ pub fn is_held_out(name: &str, every: u64) -> bool {
     h % every == 0
 }
 
+/// Which part of a folder's split a scan keeps (see [`is_held_out`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// The training part: every file but the held-out 1 in `every` (`every = 0`: all files).
+    Training { every: u64 },
+    /// The held-out part only (evaluation).
+    HeldOut { every: u64 },
+}
+
+impl Split {
+    fn keeps(self, name: &str) -> bool {
+        match self {
+            Split::Training { every } => !is_held_out(name, every),
+            Split::HeldOut { every } => is_held_out(name, every),
+        }
+    }
+}
+
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     let entries = std::fs::read_dir(dir).map_err(|e| ModelError::Io { path: dir.display().to_string(), source: e })?;
     let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
@@ -61,9 +79,9 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
 }
 
 /// Scan `dir` for mesh files (any format [`read_mesh`] reads), keeping those with `1..=max_faces`
-/// faces after tokenization at `vocab` and outside the held-out split (`holdout_every`).
+/// faces after tokenization at `vocab` and in the `split`'s part.
 /// Files are read in parallel; the order of [`FolderScan::items`] is the sorted path order.
-pub fn scan_folder(dir: &Path, up: UpAxis, vocab: Vocab, max_faces: usize, holdout_every: u64) -> Result<FolderScan> {
+pub fn scan_folder(dir: &Path, up: UpAxis, vocab: Vocab, max_faces: usize, split: Split) -> Result<FolderScan> {
     if !dir.is_dir() {
         return Err(ModelError::Input(format!("{}: not a directory", dir.display())));
     }
@@ -87,7 +105,7 @@ pub fn scan_folder(dir: &Path, up: UpAxis, vocab: Vocab, max_faces: usize, holdo
         .par_iter()
         .map(|p| {
             let name = name_of(p);
-            if is_held_out(&name, holdout_every) {
+            if !split.keeps(&name) {
                 return Outcome::HeldOut;
             }
             let mesh = match read_mesh(p).and_then(|m| m.validate(None).map(|_| m).map_err(|e| e.at(p))) {
@@ -148,13 +166,21 @@ mod tests {
         std::fs::write(dir.path().join("broken.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
         std::fs::write(dir.path().join("notes.txt"), "not a mesh").unwrap();
         let vocab = Vocab::new(64).unwrap();
-        let scan = scan_folder(dir.path(), UpAxis::Z, vocab, 100, 0).unwrap();
+        let scan = scan_folder(dir.path(), UpAxis::Z, vocab, 100, Split::Training { every: 0 }).unwrap();
         assert_eq!(scan.items.len(), 1);
         assert_eq!(scan.items[0].name, "sub/small.obj");
         assert_eq!(scan.over_limit, 1);
         assert_eq!(scan.unreadable.len(), 1);
         assert!(scan.unreadable[0].contains("broken.obj"), "{:?}", scan.unreadable);
-        let e = scan_folder(&dir.path().join("nope"), UpAxis::Z, vocab, 100, 0).err().unwrap().to_string();
+        // The two parts of a split are disjoint and cover the folder.
+        let parts: Vec<usize> = [Split::Training { every: 2 }, Split::HeldOut { every: 2 }]
+            .map(|split| scan_folder(dir.path(), UpAxis::Z, vocab, 1000, split).unwrap().items.len())
+            .to_vec();
+        assert_eq!(parts[0] + parts[1], 2, "{parts:?}");
+        let e = scan_folder(&dir.path().join("nope"), UpAxis::Z, vocab, 100, Split::HeldOut { every: 3 })
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("nope") && e.contains("not a directory"), "{e}");
     }
 }

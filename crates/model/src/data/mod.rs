@@ -11,7 +11,7 @@ mod folder;
 mod stream;
 
 pub use augment::{augment, Augmentation};
-pub use folder::{is_held_out, scan_folder, FolderItem, FolderScan};
+pub use folder::{is_held_out, scan_folder, FolderItem, FolderScan, Split};
 pub use stream::{Curriculum, DataOptions, Dataset, Item, Source};
 
 /// SplitMix64: a well-mixed 64-bit hash of `x`, the seed derivation used throughout the data stream.
@@ -38,8 +38,10 @@ pub fn test_seed(i: u64) -> u64 {
     HELD_OUT_SEED_BASE + i
 }
 
-/// Seed of held-out *validation* shape `i` (validation loss, sampler tuning): disjoint from the test
-/// shapes for `i < 2^30`.
+/// Validation shape `i` is test shape `VALIDATION_OFFSET + i`: disjoint from the test shapes below it.
+pub const VALIDATION_OFFSET: u64 = 1 << 30;
+
+/// Seed of held-out *validation* shape `i` (validation loss, sampler tuning).
 pub fn validation_seed(i: u64) -> u64 {
-    HELD_OUT_SEED_BASE + (1 << 30) + i
+    test_seed(VALIDATION_OFFSET + i)
 }

@@ -19,7 +19,7 @@ use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::{Mesh, PointCloud};
 
 use super::augment::{augment, Augmentation};
-use super::folder::{scan_folder, FolderItem, FolderScan};
+use super::folder::{scan_folder, FolderItem, FolderScan, Split};
 use super::{derive, HELD_OUT_SEED_BASE};
 use crate::error::{ModelError, Result};
 
@@ -149,7 +149,13 @@ impl Dataset {
             match s {
                 Source::Procedural => procedural = true,
                 Source::Folder(dir) => {
-                    let scan = scan_folder(dir, opts.up, vocab, opts.max_faces, opts.holdout_every)?;
+                    let scan = scan_folder(
+                        dir,
+                        opts.up,
+                        vocab,
+                        opts.max_faces,
+                        Split::Training { every: opts.holdout_every },
+                    )?;
                     folder.extend(scan.items.iter().cloned());
                     scans.push((dir.clone(), scan));
                 }

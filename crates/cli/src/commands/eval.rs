@@ -1,0 +1,178 @@
+//! `tssr eval`: a model on held-out procedural shapes or a folder of meshes, measured as in
+//! method.md §6 and written as a report directory (CSV, JSON, Markdown, HTML with renders).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use tssr_mesh::shapes::ShapeOptions;
+use tssr_mesh::tokenizer::Vocab;
+use tssr_model::data::{Split, VALIDATION_OFFSET};
+use tssr_model::evaluate::{evaluate, folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy};
+use tssr_model::generate::Model;
+use tssr_model::trainer::TrainSettings;
+
+use crate::input::Up;
+use crate::model_args::{CheckpointArg, SamplerArgs};
+use crate::report::Report;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StrategyArg {
+    /// The ground truth's face count.
+    S1,
+    /// The ground truth's count ± up to 5%.
+    S2,
+    /// One constant count (--constant-faces).
+    S3,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    checkpoint: CheckpointArg,
+    /// `procedural:N[:FIRST]` (N held-out test shapes from index FIRST, drawn like the run's training
+    /// shapes), `validation:N` (N held-out validation shapes, for tuning: disjoint from the test
+    /// shapes) or a directory of meshes (its held-out split unless --split all).
+    #[arg(long, default_value = "procedural:100")]
+    data: String,
+    /// Report directory.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, value_enum, default_value_t = StrategyArg::S1)]
+    strategy: StrategyArg,
+    /// The count of strategy s3 (default: the model's training face limit).
+    #[arg(long)]
+    constant_faces: Option<usize>,
+    #[command(flatten)]
+    sampler: SamplerArgs,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// For a directory: which files (the split the training run used, 1 in --holdout-every).
+    #[arg(long, value_enum, default_value_t = SplitArg::HeldOut)]
+    split: SplitArg,
+    /// For a directory: the split's modulus (default: the checkpoint's, else 10).
+    #[arg(long)]
+    holdout_every: Option<u64>,
+    /// For a directory: the meshes' up axis.
+    #[arg(long, value_enum, default_value_t = Up::Y)]
+    up: Up,
+    /// Samples per surface for the metrics.
+    #[arg(long, default_value_t = 10_000)]
+    metric_points: usize,
+    /// Skip the PNG renders.
+    #[arg(long)]
+    no_renders: bool,
+    /// Name of the method in the tables.
+    #[arg(long, default_value = "TSSR (tssr)")]
+    label: String,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SplitArg {
+    HeldOut,
+    All,
+}
+
+/// The shape distribution and face limit the checkpoint was trained on (or the config's defaults).
+pub fn trained_distribution(model: &Model) -> (ShapeOptions, Option<TrainSettings>) {
+    let settings = TrainSettings::of_checkpoint(model.metadata());
+    let shapes = match &settings {
+        Some(s) => ShapeOptions {
+            families: s.data.families.clone(),
+            max_faces: s.data.max_faces.min(model.config().max_faces),
+            min_faces: s.data.min_faces,
+            yaw: s.data.augmentation.yaw,
+        },
+        None => ShapeOptions { max_faces: model.config().max_faces, ..Default::default() },
+    };
+    (shapes, settings)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let opts_sampler = a.sampler.options(a.seed)?;
+    anyhow::ensure!(a.metric_points > 0, "--metric-points must be at least 1");
+    let model = a.checkpoint.load()?;
+    let (shapes, settings) = trained_distribution(&model);
+    let strategy = match a.strategy {
+        StrategyArg::S1 => FaceStrategy::S1,
+        StrategyArg::S2 => FaceStrategy::S2,
+        StrategyArg::S3 => {
+            let n = a.constant_faces.unwrap_or(shapes.max_faces);
+            anyhow::ensure!(n >= 1, "--constant-faces must be at least 1");
+            model
+                .check_faces(tssr_mesh::tokenizer::FaceCount::new(n)?)
+                .map_err(|e| anyhow::anyhow!("--constant-faces: {e}"))?;
+            FaceStrategy::S3(n)
+        }
+    };
+    let cases = cases(&a, &model, &shapes, settings.as_ref())?;
+    anyhow::ensure!(!cases.is_empty(), "{}: no meshes to evaluate", a.data);
+
+    let opts = EvalOptions {
+        strategy,
+        sampler: opts_sampler,
+        weld: a.sampler.weld,
+        seed: a.seed,
+        metric_points: a.metric_points,
+    };
+    let mut report = Report::new(&a.out, !a.no_renders)?;
+    for (i, case) in cases.iter().enumerate() {
+        let outcome = evaluate(&model, case, i as u64, &opts).with_context(|| format!("evaluating {}", case.name))?;
+        let r = report.add(case, outcome)?;
+        eprintln!(
+            "[{}/{}] {}: {} → {} faces, F1 {} ({:.1} s)",
+            i + 1,
+            cases.len(),
+            r.name,
+            r.faces_asked,
+            r.faces_out,
+            r.metrics.map_or("—".into(), |m| format!("{:.3}", m.f1)),
+            r.seconds
+        );
+    }
+    let steps = model.trained_steps().map_or(String::new(), |s| format!(", {s} training steps"));
+    let title = format!("{} on {}{steps}", a.label, a.data);
+    let (_, md) = report.finish(&a.label, &opts, &title)?;
+    println!("{md}");
+    eprintln!("wrote {}/{{report.md, report.csv, report.json, index.html, *.obj, *.png}}", a.out.display());
+    Ok(())
+}
+
+fn cases(a: &Args, model: &Model, shapes: &ShapeOptions, settings: Option<&TrainSettings>) -> Result<Vec<Case>> {
+    if let Some(n) = a.data.strip_prefix("validation:") {
+        let n: usize = n.parse().with_context(|| format!("--data {}: {n:?} is not a number", a.data))?;
+        anyhow::ensure!(n >= 1, "--data {}: N must be at least 1", a.data);
+        return Ok(procedural_cases(n, VALIDATION_OFFSET, shapes)?);
+    }
+    if let Some(spec) = a.data.strip_prefix("procedural:") {
+        let parts: Vec<&str> = spec.split(':').collect();
+        let parse = |s: &str| s.parse::<u64>().with_context(|| format!("--data {}: {s:?} is not a number", a.data));
+        let (n, first) = match parts.as_slice() {
+            [n] => (parse(n)?, 0),
+            [n, f] => (parse(n)?, parse(f)?),
+            _ => anyhow::bail!("--data {}: expected procedural:N or procedural:N:FIRST", a.data),
+        };
+        anyhow::ensure!(n >= 1, "--data {}: N must be at least 1", a.data);
+        return Ok(procedural_cases(n as usize, first, shapes)?);
+    }
+    let dir = PathBuf::from(&a.data);
+    let every = a.holdout_every.or(settings.map(|s| s.data.holdout_every)).unwrap_or(10);
+    let split = match a.split {
+        SplitArg::HeldOut => Split::HeldOut { every },
+        SplitArg::All => Split::Training { every: 0 },
+    };
+    let vocab = Vocab::new(model.config().bins)?;
+    let (cases, scan) = folder_cases(&dir, a.up.into(), vocab, shapes.max_faces, split)?;
+    eprintln!(
+        "{}: {} meshes kept, {} over {} faces skipped, {} in the other part of the split, {} unreadable",
+        dir.display(),
+        cases.len(),
+        scan.over_limit,
+        shapes.max_faces,
+        scan.held_out,
+        scan.unreadable.len()
+    );
+    for u in scan.unreadable.iter().take(5) {
+        eprintln!("  unreadable: {u}");
+    }
+    Ok(cases)
+}

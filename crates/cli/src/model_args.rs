@@ -1,0 +1,75 @@
+//! Arguments shared by the commands that run a trained model: the checkpoint and the sampler.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+use tssr_model::diffusion::{Method, SamplerOptions};
+use tssr_model::generate::Model;
+
+/// The built-in model (committed under `weights/`, see `weights/README.md`).
+pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");
+
+#[derive(clap::Args, Clone, Debug)]
+pub struct CheckpointArg {
+    /// Model checkpoint (an inference or a training checkpoint). Default: the built-in model.
+    #[arg(long, default_value = BUILTIN_WEIGHTS)]
+    pub checkpoint: PathBuf,
+}
+
+impl CheckpointArg {
+    pub fn load(&self) -> Result<Model> {
+        load_model(&self.checkpoint)
+    }
+}
+
+/// Load a model with a hint when the built-in weights are missing.
+pub fn load_model(path: &Path) -> Result<Model> {
+    if !path.exists() {
+        anyhow::bail!("{}: no such checkpoint (train one with `tssr train`, or pass --checkpoint)", path.display());
+    }
+    Model::load(path, &Device::Cpu).with_context(|| format!("cannot load the model from {}", path.display()))
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MethodArg {
+    /// Algorithm 2: sculptor, refiner, φ re-masking.
+    Hybrid,
+    /// The sculptor alone (confidence-ordered unmasking).
+    MaskOnly,
+}
+
+/// Sampler flags (method.md §5); the defaults are the settings tuned on the validation split.
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct SamplerArgs {
+    /// T: denoising steps.
+    #[arg(long, default_value_t = SamplerOptions::default().steps, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=10_000), |v| v as usize))]
+    pub steps: usize,
+    /// σ: re-mask the refiner's tokens whose φ confidence is below this.
+    #[arg(long, default_value_t = SamplerOptions::default().sigma, allow_negative_numbers = true)]
+    pub sigma: f64,
+    /// τ: 0 is greedy; above 0 samples from softmax(logits/τ).
+    #[arg(long, default_value_t = SamplerOptions::default().temperature, allow_negative_numbers = true)]
+    pub temperature: f64,
+    #[arg(long, value_enum, default_value_t = MethodArg::Hybrid)]
+    pub method: MethodArg,
+    /// Weld vertices within this many bins after decoding (0: exact detokenizer).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
+    pub weld: u32,
+}
+
+impl SamplerArgs {
+    pub fn options(&self, seed: u64) -> Result<SamplerOptions> {
+        anyhow::ensure!(self.sigma.is_finite(), "--sigma must be a finite number, got {}", self.sigma);
+        anyhow::ensure!(
+            self.temperature.is_finite() && self.temperature >= 0.0,
+            "--temperature must be a finite number ≥ 0, got {}",
+            self.temperature
+        );
+        let method = match self.method {
+            MethodArg::Hybrid => Method::Hybrid,
+            MethodArg::MaskOnly => Method::MaskOnly,
+        };
+        Ok(SamplerOptions { method, steps: self.steps, sigma: self.sigma, temperature: self.temperature, seed })
+    }
+}

@@ -1,0 +1,196 @@
+//! An evaluation report directory: per mesh an OBJ and a PNG (input points | output | ground truth),
+//! and for the set `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and
+//! `index.html` (opens from disk; images are the PNGs beside it). Every file is written atomically.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use tssr_mesh::atomic::write_bytes_atomic;
+use tssr_mesh::io::write_mesh;
+use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
+use tssr_model::evaluate::{summarize, Case, EvalOptions, Outcome, Row, Summary};
+
+pub struct Report {
+    dir: PathBuf,
+    renders: bool,
+    rows: Vec<Row>,
+}
+
+#[derive(Serialize)]
+struct ReportJson<'a, S: Serialize> {
+    label: &'a str,
+    settings: &'a S,
+    summary: &'a Summary,
+    rows: &'a [Row],
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_bytes_atomic(path, bytes).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+impl Report {
+    pub fn new(dir: &Path, renders: bool) -> Result<Report> {
+        crate::commands::create_dir(dir)?;
+        Ok(Report { dir: dir.to_path_buf(), renders, rows: Vec::new() })
+    }
+
+    /// Write the files of one outcome and keep its row.
+    pub fn add(&mut self, case: &Case, outcome: Outcome) -> Result<&Row> {
+        let Outcome { row, condition, generation } = outcome;
+        if !generation.mesh.is_empty() {
+            write_mesh(&self.dir.join(format!("{}.obj", row.name)), &generation.mesh)?;
+        }
+        if self.renders {
+            let gt = condition.frame.mesh_to_unit(&case.mesh)?;
+            let panels = [
+                Panel {
+                    item: Item::Points(&condition.cloud),
+                    caption: format!("input: {} points", condition.cloud.len()),
+                },
+                Panel {
+                    item: Item::Mesh(&generation.unit),
+                    caption: format!("generated: {}/{} faces", row.faces_out, row.faces_asked),
+                },
+                Panel { item: Item::Mesh(&gt), caption: format!("ground truth: {} faces", case.mesh.num_faces()) },
+            ];
+            let opts = RenderOptions { width: 320, height: 320, wireframe: true, views: 2, ..Default::default() };
+            render_panels(&panels, &opts).save_png(&self.dir.join(format!("{}.png", row.name)))?;
+        }
+        self.rows.push(row);
+        Ok(self.rows.last().expect("just pushed"))
+    }
+
+    /// Write the tables; returns the summary and the Markdown.
+    pub fn finish(self, label: &str, settings: &EvalOptions, title: &str) -> Result<(Summary, String)> {
+        let summary = summarize(&self.rows);
+        write(&self.dir.join("report.csv"), csv(&self.rows).as_bytes())?;
+        let json = ReportJson { label, settings, summary: &summary, rows: &self.rows };
+        write(&self.dir.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
+        let md = markdown(label, title, settings, &summary, &self.rows);
+        write(&self.dir.join("report.md"), md.as_bytes())?;
+        write(&self.dir.join("index.html"), html(title, &md, &self.rows, self.renders).as_bytes())?;
+        Ok((summary, md))
+    }
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "—".to_string(), |x| format!("{x:.digits$}"))
+}
+
+fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "name,gt_faces,faces_asked,faces_out,hd,cd_l1,cd_l2,nc,f1,components,boundary_edges,non_manifold_edges,degenerate_faces,watertight,seconds\n",
+    );
+    for r in rows {
+        let m = r.metrics.as_ref();
+        let t = &r.topology;
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
+            r.name,
+            r.gt_faces,
+            r.faces_asked,
+            r.faces_out,
+            m.map_or(String::new(), |m| format!("{:.6}", m.hd)),
+            m.map_or(String::new(), |m| format!("{:.6}", m.cd_l1)),
+            m.map_or(String::new(), |m| format!("{:.6}", m.cd_l2)),
+            m.map_or(String::new(), |m| format!("{:.6}", m.nc)),
+            m.map_or(String::new(), |m| format!("{:.6}", m.f1)),
+            t.components,
+            t.boundary_edges,
+            t.non_manifold_edges,
+            t.degenerate_faces,
+            t.watertight,
+            r.seconds
+        );
+    }
+    s
+}
+
+fn markdown(label: &str, title: &str, o: &EvalOptions, s: &Summary, rows: &[Row]) -> String {
+    let mut md = format!("# {title}\n\n");
+    let _ = writeln!(
+        md,
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
+        s.meshes,
+        o.strategy.name(),
+        o.sampler.method,
+        o.sampler.steps,
+        o.sampler.sigma,
+        o.sampler.temperature,
+        o.weld,
+        o.metric_points
+    );
+    md.push_str("| method | HD ↓ | CD-L1 ↓ | CD-L2 (×10³) ↓ | NC ↑ | F1 ↑ | median F1 | clean | watertight | empty | s / mesh |\n");
+    md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    let m = &s.mean;
+    let _ = writeln!(
+        md,
+        "| {label} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.4} | {:.0}% | {:.0}% | {} | {:.2} |\n",
+        m.hd,
+        m.cd_l1,
+        m.cd_l2,
+        m.nc,
+        m.f1,
+        s.median.f1,
+        100.0 * s.clean,
+        100.0 * s.watertight,
+        s.empty,
+        s.seconds_per_mesh
+    );
+    md.push_str("Means; `clean`: no degenerate and no non-manifold faces. Median CD-L1 ");
+    let _ = writeln!(md, "{:.4}, median NC {:.4}.\n", s.median.cd_l1, s.median.nc);
+    md.push_str("| mesh | GT faces | asked | out | HD | CD-L1 | CD-L2 | NC | F1 | non-manifold edges | degenerate | watertight |\n");
+    md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|\n");
+    for r in rows {
+        let m = r.metrics.as_ref();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.name,
+            r.gt_faces,
+            r.faces_asked,
+            r.faces_out,
+            fmt_opt(m.map(|m| m.hd), 4),
+            fmt_opt(m.map(|m| m.cd_l1), 4),
+            fmt_opt(m.map(|m| m.cd_l2), 3),
+            fmt_opt(m.map(|m| m.nc), 4),
+            fmt_opt(m.map(|m| m.f1), 4),
+            r.topology.non_manifold_edges,
+            r.topology.degenerate_faces,
+            if r.topology.watertight { "yes" } else { "no" }
+        );
+    }
+    md
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The page: the Markdown as preformatted text, then one figure per mesh.
+fn html(title: &str, md: &str, rows: &[Row], renders: bool) -> String {
+    let mut h = format!(
+        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>{}</title>\n<style>body{{font-family:sans-serif;margin:2em}}pre{{font-size:12px}}figure{{display:inline-block;margin:.5em}}figcaption{{font-size:12px}}</style></head><body>\n<h1>{}</h1>\n<pre>{}</pre>\n",
+        escape(title),
+        escape(title),
+        escape(md)
+    );
+    if renders {
+        for r in rows {
+            let f1 = fmt_opt(r.metrics.as_ref().map(|m| m.f1), 3);
+            let _ = writeln!(
+                h,
+                "<figure><img src=\"{0}.png\" alt=\"{0}\" width=\"960\"><figcaption>{0}: {1}/{2} faces, F1 {3}</figcaption></figure>",
+                escape(&r.name),
+                r.faces_out,
+                r.faces_asked,
+                f1
+            );
+        }
+    }
+    h.push_str("</body></html>\n");
+    h
+}

@@ -1,0 +1,283 @@
+//! Evaluation (method.md §6): generate for each test mesh with a face-count strategy, measure the
+//! output against the ground truth (HD, CD-L1, CD-L2, NC, F1, topology) and summarise.
+
+use std::path::Path;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tssr_mesh::metrics::{compute, MetricOptions, Metrics};
+use tssr_mesh::shapes::{try_generate, ShapeOptions};
+use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, UpAxis, Vocab};
+use tssr_mesh::topology::{topology, TopologyReport};
+use tssr_mesh::Mesh;
+
+use crate::data::{derive, scan_folder, test_seed, FolderScan, Split};
+use crate::diffusion::SamplerOptions;
+use crate::error::{ModelError, Result};
+use crate::generate::{Condition, Generation, Model};
+
+/// How many faces to ask for (method.md §5; paper Table 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaceStrategy {
+    /// S1: the ground truth's face count (after tokenization at the model's V).
+    S1,
+    /// S2: the ground truth's count ± a uniform draw of up to 5% of it (the paper's ±100 at 2,000
+    /// faces, scaled to the mesh), clamped to the model's limit.
+    S2,
+    /// S3: one constant for every mesh (the paper's 2,000).
+    S3(usize),
+}
+
+impl FaceStrategy {
+    pub fn name(self) -> &'static str {
+        match self {
+            FaceStrategy::S1 => "s1",
+            FaceStrategy::S2 => "s2",
+            FaceStrategy::S3(_) => "s3",
+        }
+    }
+
+    fn faces(self, gt: usize, max: usize, rng: &mut impl Rng) -> usize {
+        let n = match self {
+            FaceStrategy::S1 => gt,
+            FaceStrategy::S2 => {
+                let spread = (gt as f64 * 0.05).ceil() as i64;
+                gt as i64 + rng.random_range(-spread..=spread)
+            }
+            .max(1) as usize,
+            FaceStrategy::S3(n) => n,
+        };
+        n.clamp(1, max)
+    }
+}
+
+/// One test mesh.
+#[derive(Clone, Debug)]
+pub struct Case {
+    pub name: String,
+    /// The ground truth, in its file's frame.
+    pub mesh: Mesh,
+    pub up: UpAxis,
+}
+
+/// Held-out procedural shapes [`test_seed`]`(first..first + n)` drawn like training shapes (`shapes`
+/// is the run's shape distribution: families, face range, yaw).
+pub fn procedural_cases(n: usize, first: u64, shapes: &ShapeOptions) -> Result<Vec<Case>> {
+    (0..n as u64)
+        .map(|i| {
+            let seed = test_seed(first + i);
+            let s = try_generate(seed, shapes)?;
+            Ok(Case { name: format!("shape{:03}_{}", first + i, s.family.name()), mesh: s.mesh, up: UpAxis::Z })
+        })
+        .collect()
+}
+
+/// The meshes of a folder in `split`'s part with at most `max_faces` faces at `vocab` (z-up meshes
+/// are returned with `up` = z; the scan rotates them).
+pub fn folder_cases(
+    dir: &Path,
+    up: UpAxis,
+    vocab: Vocab,
+    max_faces: usize,
+    split: Split,
+) -> Result<(Vec<Case>, FolderScan)> {
+    let mut scan = scan_folder(dir, up, vocab, max_faces, split)?;
+    let cases = std::mem::take(&mut scan.items)
+        .into_iter()
+        .map(|it| {
+            let stem = Path::new(&it.name).with_extension("");
+            Case { name: stem.to_string_lossy().replace('/', "_"), mesh: it.mesh, up: UpAxis::Z }
+        })
+        .collect();
+    Ok((cases, scan))
+}
+
+/// The measures of one output.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Row {
+    pub name: String,
+    pub gt_faces: usize,
+    pub faces_asked: usize,
+    /// Faces left after decoding and welding.
+    pub faces_out: usize,
+    /// `None` when every face collapsed (counted as a failure in the summary).
+    pub metrics: Option<Metrics>,
+    pub topology: TopologyReport,
+    pub seconds: f64,
+}
+
+impl Row {
+    /// No degenerate and no non-manifold faces (and not empty).
+    pub fn clean(&self) -> bool {
+        self.faces_out > 0 && self.topology.degenerate_faces == 0 && self.topology.non_manifold_edges == 0
+    }
+}
+
+/// Everything about one evaluated case (for renders and files).
+pub struct Outcome {
+    pub row: Row,
+    pub condition: Condition,
+    pub generation: Generation,
+}
+
+/// Evaluation settings.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct EvalOptions {
+    pub strategy: FaceStrategy,
+    pub sampler: SamplerOptions,
+    pub weld: u32,
+    /// Seed of the point clouds, the S2 draws and the metric samples; case `i` uses `derive(seed, ·, i)`.
+    pub seed: u64,
+    pub metric_points: usize,
+}
+
+/// Generate for `case` (index `i`) and measure.
+pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Result<Outcome> {
+    let vocab = Vocab::new(model.config().bins)?;
+    let gt_tokens = tokenize(&case.mesh, &TokenizerOptions { vocab, up: case.up, normalize: true })?.tokens;
+    if gt_tokens.is_empty() {
+        return Err(ModelError::Input(format!("{}: no face survives quantisation", case.name)));
+    }
+    let gt_faces = gt_tokens.num_faces();
+    let mut rng = ChaCha8Rng::seed_from_u64(derive(opts.seed, 1, i));
+    let asked = opts.strategy.faces(gt_faces, model.config().max_faces, &mut rng);
+    let condition = Condition::from_mesh(&case.mesh, case.up, model.config().points, derive(opts.seed, 2, i))?;
+    let sampler = SamplerOptions { seed: derive(opts.sampler.seed, 3, i), ..opts.sampler };
+    let start = Instant::now();
+    let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, opts.weld, |_| {})?;
+    let seconds = start.elapsed().as_secs_f64();
+    let metrics = if generation.mesh.is_empty() {
+        None
+    } else {
+        let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
+        Some(compute(&generation.mesh, &case.mesh, &mo)?)
+    };
+    let row = Row {
+        name: case.name.clone(),
+        gt_faces,
+        faces_asked: asked,
+        faces_out: generation.mesh.num_faces(),
+        metrics,
+        topology: topology(&generation.mesh),
+        seconds,
+    };
+    Ok(Outcome { row, condition, generation })
+}
+
+/// Means and medians over a set of rows.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub meshes: usize,
+    /// Outputs where every face collapsed (no metrics; counted as F1 = NC = 0 in the medians and
+    /// left out of the distance means).
+    pub empty: usize,
+    pub mean: Metrics,
+    pub median: Metrics,
+    /// Share of outputs with no degenerate and no non-manifold faces.
+    pub clean: f64,
+    pub watertight: f64,
+    pub faces_out_over_asked: f64,
+    pub seconds_per_mesh: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+pub fn summarize(rows: &[Row]) -> Summary {
+    let n = rows.len().max(1) as f64;
+    let ok: Vec<&Metrics> = rows.iter().filter_map(|r| r.metrics.as_ref()).collect();
+    let over_ok = |f: fn(&Metrics) -> f64| ok.iter().map(|m| f(m)).collect::<Vec<f64>>();
+    // F1 and NC count a collapsed output as 0; distances are only defined for non-empty outputs.
+    let with_zeros =
+        |f: fn(&Metrics) -> f64| rows.iter().map(|r| r.metrics.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
+    let mean = |v: Vec<f64>| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    Summary {
+        meshes: rows.len(),
+        empty: rows.len() - ok.len(),
+        mean: Metrics {
+            hd: mean(over_ok(|m| m.hd)),
+            cd_l1: mean(over_ok(|m| m.cd_l1)),
+            cd_l2: mean(over_ok(|m| m.cd_l2)),
+            nc: mean(with_zeros(|m| m.nc)),
+            f1: mean(with_zeros(|m| m.f1)),
+        },
+        median: Metrics {
+            hd: median(over_ok(|m| m.hd)),
+            cd_l1: median(over_ok(|m| m.cd_l1)),
+            cd_l2: median(over_ok(|m| m.cd_l2)),
+            nc: median(with_zeros(|m| m.nc)),
+            f1: median(with_zeros(|m| m.f1)),
+        },
+        clean: rows.iter().filter(|r| r.clean()).count() as f64 / n,
+        watertight: rows.iter().filter(|r| r.topology.watertight).count() as f64 / n,
+        faces_out_over_asked: rows.iter().map(|r| r.faces_out as f64 / r.faces_asked as f64).sum::<f64>() / n,
+        seconds_per_mesh: rows.iter().map(|r| r.seconds).sum::<f64>() / n,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::seeded_network;
+    use crate::Config;
+    use candle_core::Device;
+
+    #[test]
+    fn strategies_ask_for_the_right_counts() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        assert_eq!(FaceStrategy::S1.faces(40, 100, &mut rng), 40);
+        assert_eq!(FaceStrategy::S1.faces(140, 100, &mut rng), 100, "clamped to the model's limit");
+        assert_eq!(FaceStrategy::S3(60).faces(10, 100, &mut rng), 60);
+        let s2: Vec<usize> = (0..200).map(|_| FaceStrategy::S2.faces(80, 100, &mut rng)).collect();
+        assert!(s2.iter().all(|&n| (76..=84).contains(&n)), "{s2:?}");
+        assert!(s2.iter().any(|&n| n != 80));
+    }
+
+    #[test]
+    fn an_evaluation_measures_every_case_and_summarises() {
+        let cfg = Config { max_faces: 40, ..Config::micro() };
+        let model = Model::from_network(seeded_network(&cfg, 1, &Device::Cpu).unwrap().1);
+        let shapes = ShapeOptions { max_faces: 40, ..Default::default() };
+        let cases = procedural_cases(3, 0, &shapes).unwrap();
+        assert_eq!(cases.len(), 3);
+        let opts = EvalOptions {
+            strategy: FaceStrategy::S1,
+            sampler: SamplerOptions { steps: 2, ..Default::default() },
+            weld: 1,
+            seed: 0,
+            metric_points: 500,
+        };
+        let rows: Vec<Row> =
+            cases.iter().enumerate().map(|(i, c)| evaluate(&model, c, i as u64, &opts).unwrap().row).collect();
+        for r in &rows {
+            assert_eq!(r.faces_asked, r.gt_faces);
+            assert!(r.faces_out <= r.faces_asked);
+            assert_eq!(r.metrics.is_none(), r.faces_out == 0);
+        }
+        let s = summarize(&rows);
+        assert_eq!(s.meshes, 3);
+        assert!((0.0..=1.0).contains(&s.median.f1) && (0.0..=1.0).contains(&s.clean));
+        // The summary of a perfect row is perfect.
+        let perfect = Row {
+            metrics: Some(Metrics { hd: 0.0, cd_l1: 0.0, cd_l2: 0.0, nc: 1.0, f1: 1.0 }),
+            faces_out: 10,
+            faces_asked: 10,
+            ..rows[0].clone()
+        };
+        let s = summarize(&[perfect]);
+        assert_eq!((s.median.f1, s.mean.cd_l1, s.empty), (1.0, 0.0, 0));
+    }
+}

@@ -1,0 +1,231 @@
+//! Point cloud in, mesh out: the whole inference path around the sampler of method.md §5.
+//!
+//! 1. [`Condition`]: a mesh or a point cloud in the user's frame → the model's input cloud in the
+//!    tokenizer's unit frame (the same normalisation as training), remembering the frame.
+//! 2. [`Model::generate`]: Algorithm 2 for N faces → tokens → detokenize with welding (near-miss
+//!    vertices merged, collapsed faces dropped) → the mesh mapped back to the user's frame.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use candle_core::{DType, Device};
+use candle_nn::VarBuilder;
+use rand::seq::index::sample as sample_indices;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
+use tssr_mesh::{geom, Mesh, PointCloud};
+
+use crate::checkpoint;
+use crate::config::Config;
+use crate::diffusion::optim::AdamW;
+use crate::diffusion::sampler::{sample, SamplerOptions, StepReport};
+use crate::error::{ModelError, Result};
+use crate::network::TssrNet;
+
+/// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
+/// the unit frame back onto the input.
+#[derive(Clone, Debug)]
+pub struct Condition {
+    pub cloud: PointCloud,
+    pub frame: Frame,
+}
+
+impl Condition {
+    /// Sample `points` area-uniform points (with face normals) from `mesh`, read with up axis `up`.
+    pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
+        mesh.validate(None)?;
+        let frame = Frame::fit(mesh, up)?;
+        let unit = frame.mesh_to_unit(mesh)?;
+        Ok(Condition { cloud: sample_surface(&unit, points, seed)?, frame })
+    }
+
+    /// Use a point cloud with normals (read with up axis `up`), normalised like a mesh's bounding box
+    /// and brought to exactly `points` points: a seeded uniform subset of a bigger cloud (as training
+    /// clouds are area-uniform samples), a seeded draw with repeats from a smaller one.
+    pub fn from_points(cloud: &PointCloud, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
+        if cloud.is_empty() {
+            return Err(ModelError::Input("the point cloud is empty".into()));
+        }
+        if !cloud.has_normals() {
+            return Err(ModelError::Input(
+                "the point cloud has no normals (nx ny nz); the model is conditioned on oriented points: \
+                 give a mesh instead, or a cloud with normals"
+                    .into(),
+            ));
+        }
+        let frame = Frame::fit_points(cloud.points(), up)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let n = cloud.len();
+        let chosen: Vec<usize> = if n >= points {
+            let mut idx = sample_indices(&mut rng, n, points).into_vec();
+            idx.sort_unstable();
+            idx
+        } else {
+            use rand::Rng;
+            (0..points).map(|k| if k < n { k } else { rng.random_range(0..n) }).collect()
+        };
+        let p = chosen.iter().map(|&i| geom::to32(frame.to_unit(geom::to64(cloud.points()[i])))).collect();
+        // The normalisation is a translation and a uniform scale: normals only change axes.
+        let nrm = chosen.iter().map(|&i| geom::to32(up.to_internal(geom::to64(cloud.normals()[i])))).collect();
+        Ok(Condition { cloud: PointCloud::new(p, Some(nrm))?, frame })
+    }
+}
+
+/// What [`Model::generate`] produced.
+#[derive(Clone, Debug)]
+pub struct Generation {
+    /// The sampler's 9N tokens.
+    pub tokens: TokenSeq,
+    /// The decoded (welded) mesh in the unit frame, z up.
+    pub unit: Mesh,
+    /// The same mesh in the input's frame.
+    pub mesh: Mesh,
+}
+
+impl Generation {
+    /// Faces asked for (the sampler always emits exactly this many).
+    pub fn faces_asked(&self) -> usize {
+        self.tokens.num_faces()
+    }
+}
+
+/// A network ready for inference, with the checkpoint's metadata.
+pub struct Model {
+    net: TssrNet,
+    metadata: BTreeMap<String, String>,
+}
+
+impl Model {
+    /// Load the weights of a checkpoint (an inference checkpoint or a training one, whose optimiser
+    /// state is ignored), checking every name and shape against its config.
+    pub fn load(path: &Path, device: &Device) -> Result<Model> {
+        let loaded = checkpoint::load(path, device, &[AdamW::PREFIX])?;
+        let net = TssrNet::new(&loaded.config, VarBuilder::from_varmap(&loaded.varmap, DType::F32, device))?;
+        Ok(Model { net, metadata: loaded.metadata })
+    }
+
+    pub fn from_network(net: TssrNet) -> Model {
+        Model { net, metadata: BTreeMap::new() }
+    }
+
+    pub fn config(&self) -> &Config {
+        self.net.config()
+    }
+    pub fn network(&self) -> &TssrNet {
+        &self.net
+    }
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
+    /// The training step the checkpoint was saved at, when it says.
+    pub fn trained_steps(&self) -> Option<u64> {
+        self.metadata.get("step").and_then(|s| s.parse().ok())
+    }
+
+    /// Check a request before any work: face count within the config's limit.
+    pub fn check_faces(&self, faces: FaceCount) -> Result<()> {
+        let max = self.config().max_faces;
+        if faces.get() > max {
+            return Err(ModelError::Input(format!(
+                "{} faces asked for; this model is trained for at most {max}",
+                faces.get()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Algorithm 2 for `faces` faces on `cond`, decoded with vertices welded within `weld` bins.
+    pub fn generate(
+        &self,
+        cond: &Condition,
+        faces: FaceCount,
+        opts: &SamplerOptions,
+        weld: u32,
+        on_step: impl FnMut(&StepReport<'_>),
+    ) -> Result<Generation> {
+        self.check_faces(faces)?;
+        let tokens = sample(&self.net, &cond.cloud, faces, opts, on_step)?;
+        let unit = self.decode(tokens.as_slice(), weld);
+        let mesh = cond.frame.mesh_from_unit(&unit)?;
+        Ok(Generation { tokens, unit, mesh })
+    }
+
+    /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
+    pub fn decode(&self, tokens: &[u32], weld: u32) -> Mesh {
+        let vocab = Vocab::new(self.config().bins).expect("a loaded config has a valid vocabulary");
+        detokenize(tokens, vocab, &DecodeOptions { weld })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::seeded_network;
+    use crate::Config;
+
+    fn model() -> Model {
+        let cfg = Config { max_faces: 12, ..Config::micro() };
+        Model::from_network(seeded_network(&cfg, 3, &Device::Cpu).unwrap().1)
+    }
+
+    #[test]
+    fn a_mesh_input_gives_exactly_n_faces_mapped_back_to_its_frame() {
+        let m = model();
+        // A box far from the origin, y up, 10 units tall: the output must land on it.
+        let shape = tssr_mesh::shapes::generate(4, &Default::default()).mesh;
+        let input = shape.map_vertices(|[x, y, z]| [100.0 + 10.0 * x, 10.0 * z - 50.0, 10.0 * y]).unwrap();
+        let cond = Condition::from_mesh(&input, UpAxis::Y, m.config().points, 1).unwrap();
+        assert_eq!(cond.cloud.len(), m.config().points);
+        let opts = SamplerOptions { steps: 3, ..Default::default() };
+        let g = m.generate(&cond, FaceCount::new(7).unwrap(), &opts, 1, |_| {}).unwrap();
+        assert_eq!(g.tokens.len(), 63);
+        assert_eq!(g.faces_asked(), 7);
+        assert!(g.mesh.num_faces() <= 7);
+        // The unit cube [-0.5, 0.5]³ maps onto the cube around the input's box centre with its
+        // longest side: every output vertex lies in it.
+        let ib = input.bbox();
+        let (c, half) = (ib.center(), 0.5 * ib.longest_side() * (1.0 + 1e-4));
+        for v in g.mesh.vertices() {
+            assert!((0..3).all(|a| (v[a] as f64 - c[a]).abs() <= half), "{v:?} outside the cube of {ib:?}");
+        }
+        let ob = g.unit.bbox();
+        assert!(ob.max.iter().all(|&c| c <= 0.5 + 1e-6));
+    }
+
+    #[test]
+    fn point_inputs_are_resampled_to_the_model_size_and_need_normals() {
+        let m = model();
+        let p = m.config().points;
+        let shape = tssr_mesh::shapes::generate(2, &Default::default()).mesh;
+        for n in [p / 3, p * 3] {
+            let cloud = sample_surface(&shape, n, 9).unwrap();
+            let cond = Condition::from_points(&cloud, UpAxis::Z, p, 0).unwrap();
+            assert_eq!(cond.cloud.len(), p);
+            let b = tssr_mesh::geom::Aabb::from_points(cond.cloud.points().iter().map(|&q| geom::to64(q)));
+            // Normalised by the box of all the given points: a subset spans at most the unit cube,
+            // all of them exactly.
+            let longest = b.longest_side();
+            assert!(longest <= 1.0 + 1e-5, "{longest}");
+            if n < p {
+                assert!((longest - 1.0).abs() < 1e-5, "normalised to the unit box: {longest}");
+            }
+        }
+        let bare = PointCloud::new(vec![[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]], None).unwrap();
+        let e = Condition::from_points(&bare, UpAxis::Z, p, 0).unwrap_err().to_string();
+        assert!(e.contains("no normals"), "{e}");
+        let e = Condition::from_points(&PointCloud::default(), UpAxis::Z, p, 0).unwrap_err().to_string();
+        assert!(e.contains("empty"), "{e}");
+    }
+
+    #[test]
+    fn too_many_faces_is_refused_before_sampling() {
+        let m = model();
+        let shape = tssr_mesh::shapes::generate(1, &Default::default()).mesh;
+        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 1).unwrap();
+        let e = m.generate(&cond, FaceCount::new(13).unwrap(), &SamplerOptions::default(), 1, |_| {}).unwrap_err();
+        assert!(e.to_string().contains("at most 12"), "{e}");
+    }
+}
