@@ -46,6 +46,8 @@ enum Command {
     Generate(Box<commands::generate::Args>),
     /// Evaluate a model on held-out shapes or meshes (method.md §6): CSV, JSON, Markdown, HTML.
     Eval(Box<commands::eval::Args>),
+    /// A training checkpoint → a weights-only inference checkpoint.
+    Export(commands::export::Args),
     /// The main job on built-in data: shapes and example meshes through the whole pipeline.
     Demo(commands::demo::Args),
     /// Benchmarks (numbers for the notes; not tests).
@@ -77,6 +79,7 @@ fn main() -> ExitCode {
         Command::Train(a) => commands::train::run(*a),
         Command::Generate(a) => commands::generate::run(*a),
         Command::Eval(a) => commands::eval::run(*a),
+        Command::Export(a) => commands::export::run(a),
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };

@@ -134,6 +134,16 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
     Ok(Loaded { config, varmap, extra, metadata })
 }
 
+/// Write the model weights of checkpoint `src` (and its metadata) to `dst`, dropping every other
+/// tensor (e.g. optimiser state): an inference checkpoint. Returns the bytes written.
+pub fn export_weights(src: &Path, dst: &Path, extra_prefixes: &[&str]) -> Result<u64> {
+    let loaded = load(src, &Device::Cpu, extra_prefixes)?;
+    let md: BTreeMap<String, String> =
+        loaded.metadata.into_iter().filter(|(k, _)| k != FORMAT_KEY && k != CONFIG_KEY).collect();
+    save(dst, &loaded.config, &varmap_tensors(&loaded.varmap), &md)?;
+    Ok(std::fs::metadata(dst).map(|m| m.len()).unwrap_or(0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,6 +177,21 @@ mod tests {
         }
         let info = describe(&p).unwrap();
         assert_eq!(info.tensors, vm.all_vars().len());
+    }
+
+    #[test]
+    fn export_keeps_weights_and_metadata_and_drops_the_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, vm) = saved(dir.path());
+        let mut with_state = varmap_tensors(&vm);
+        with_state.insert("optim.m.x".into(), Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap());
+        let (src, dst) = (dir.path().join("train.safetensors"), dir.path().join("w.safetensors"));
+        save(&src, &tiny(), &with_state, &BTreeMap::from([("step".to_string(), "9".to_string())])).unwrap();
+        export_weights(&src, &dst, &["optim."]).unwrap();
+        let l = load(&dst, &Device::Cpu, &[]).unwrap();
+        assert!(l.extra.is_empty());
+        assert_eq!(l.metadata["step"], "9");
+        assert_eq!(varmap_tensors(&l.varmap).len(), vm.all_vars().len());
     }
 
     #[test]

@@ -13,7 +13,7 @@ use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, UpAxis, Vocab}
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
 
-use crate::data::{derive, scan_folder, test_seed, FolderScan, Split};
+use crate::data::{derive, scan_folder, test_seed, validation_seed, FolderScan, Split};
 use crate::diffusion::SamplerOptions;
 use crate::error::{ModelError, Result};
 use crate::generate::{Condition, Generation, Model};
@@ -63,14 +63,26 @@ pub struct Case {
     pub up: UpAxis,
 }
 
-/// Held-out procedural shapes [`test_seed`]`(first..first + n)` drawn like training shapes (`shapes`
-/// is the run's shape distribution: families, face range, yaw).
-pub fn procedural_cases(n: usize, first: u64, shapes: &ShapeOptions) -> Result<Vec<Case>> {
+/// Which held-out procedural shapes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HeldOut {
+    /// Test shapes [`test_seed`]`(first..)`: reported metrics, the demo.
+    Test { first: u64 },
+    /// Validation shapes [`validation_seed`]`(0..)`: sampler tuning.
+    Validation,
+}
+
+/// `n` held-out procedural shapes drawn like training shapes (`shapes` is the run's shape
+/// distribution: families, face range, yaw).
+pub fn procedural_cases(n: usize, which: HeldOut, shapes: &ShapeOptions) -> Result<Vec<Case>> {
     (0..n as u64)
         .map(|i| {
-            let seed = test_seed(first + i);
+            let (seed, name) = match which {
+                HeldOut::Test { first } => (test_seed(first + i), format!("shape{:03}", first + i)),
+                HeldOut::Validation => (validation_seed(i), format!("val{i:03}")),
+            };
             let s = try_generate(seed, shapes)?;
-            Ok(Case { name: format!("shape{:03}_{}", first + i, s.family.name()), mesh: s.mesh, up: UpAxis::Z })
+            Ok(Case { name: format!("{name}_{}", s.family.name()), mesh: s.mesh, up: UpAxis::Z })
         })
         .collect()
 }
@@ -103,7 +115,7 @@ pub struct Row {
     pub faces_asked: usize,
     /// Faces left after decoding and welding.
     pub faces_out: usize,
-    /// `None` when every face collapsed (counted as a failure in the summary).
+    /// `None` when every face collapsed or has zero area (counted as a failure in the summary).
     pub metrics: Option<Metrics>,
     pub topology: TopologyReport,
     pub seconds: f64,
@@ -149,7 +161,8 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
     let start = Instant::now();
     let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, opts.weld, |_| {})?;
     let seconds = start.elapsed().as_secs_f64();
-    let metrics = if generation.mesh.is_empty() {
+    // An output whose faces all have zero area (collinear vertices) has no surface to measure.
+    let metrics = if generation.mesh.is_empty() || generation.mesh.total_area() <= 0.0 {
         None
     } else {
         let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
@@ -251,7 +264,7 @@ mod tests {
         let cfg = Config { max_faces: 40, ..Config::micro() };
         let model = Model::from_network(seeded_network(&cfg, 1, &Device::Cpu).unwrap().1);
         let shapes = ShapeOptions { max_faces: 40, ..Default::default() };
-        let cases = procedural_cases(3, 0, &shapes).unwrap();
+        let cases = procedural_cases(3, HeldOut::Test { first: 0 }, &shapes).unwrap();
         assert_eq!(cases.len(), 3);
         let opts = EvalOptions {
             strategy: FaceStrategy::S1,
@@ -265,7 +278,9 @@ mod tests {
         for r in &rows {
             assert_eq!(r.faces_asked, r.gt_faces);
             assert!(r.faces_out <= r.faces_asked);
-            assert_eq!(r.metrics.is_none(), r.faces_out == 0);
+            if r.faces_out == 0 {
+                assert!(r.metrics.is_none());
+            }
         }
         let s = summarize(&rows);
         assert_eq!(s.meshes, 3);

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
-use tssr_model::evaluate::{evaluate, procedural_cases, Case, EvalOptions, FaceStrategy};
+use tssr_model::evaluate::{evaluate, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
 
 use crate::commands::eval::trained_distribution;
 use crate::model_args::{CheckpointArg, SamplerArgs};
@@ -44,7 +44,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let model = a.checkpoint.load()?;
     let (shapes, _) = trained_distribution(&model);
-    let mut cases = procedural_cases(a.shapes, 0, &shapes)?;
+    let mut cases = procedural_cases(a.shapes, HeldOut::Test { first: 0 }, &shapes)?;
     if a.examples.is_dir() {
         let mut files: Vec<PathBuf> = std::fs::read_dir(&a.examples)
             .with_context(|| format!("{}: cannot list", a.examples.display()))?

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
-use tssr_model::data::{Split, VALIDATION_OFFSET};
-use tssr_model::evaluate::{evaluate, folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy};
+use tssr_model::data::Split;
+use tssr_model::evaluate::{evaluate, folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
 use tssr_model::generate::Model;
 use tssr_model::trainer::TrainSettings;
 
@@ -141,7 +141,7 @@ fn cases(a: &Args, model: &Model, shapes: &ShapeOptions, settings: Option<&Train
     if let Some(n) = a.data.strip_prefix("validation:") {
         let n: usize = n.parse().with_context(|| format!("--data {}: {n:?} is not a number", a.data))?;
         anyhow::ensure!(n >= 1, "--data {}: N must be at least 1", a.data);
-        return Ok(procedural_cases(n, VALIDATION_OFFSET, shapes)?);
+        return Ok(procedural_cases(n, HeldOut::Validation, shapes)?);
     }
     if let Some(spec) = a.data.strip_prefix("procedural:") {
         let parts: Vec<&str> = spec.split(':').collect();
@@ -152,7 +152,7 @@ fn cases(a: &Args, model: &Model, shapes: &ShapeOptions, settings: Option<&Train
             _ => anyhow::bail!("--data {}: expected procedural:N or procedural:N:FIRST", a.data),
         };
         anyhow::ensure!(n >= 1, "--data {}: N must be at least 1", a.data);
-        return Ok(procedural_cases(n as usize, first, shapes)?);
+        return Ok(procedural_cases(n as usize, HeldOut::Test { first }, shapes)?);
     }
     let dir = PathBuf::from(&a.data);
     let every = a.holdout_every.or(settings.map(|s| s.data.holdout_every)).unwrap_or(10);

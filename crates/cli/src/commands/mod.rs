@@ -3,6 +3,7 @@ pub mod bench_model;
 pub mod demo;
 pub mod detokenize;
 pub mod eval;
+pub mod export;
 pub mod generate;
 pub mod info;
 pub mod inspect;
