@@ -53,6 +53,10 @@ pub struct SamplerArgs {
     pub temperature: f64,
     #[arg(long, value_enum, default_value_t = MethodArg::Hybrid)]
     pub method: MethodArg,
+    /// Also re-mask faces that are degenerate or repeat an earlier face (hybrid; an addition to
+    /// Algorithm 2): true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
+    pub remask_invalid: bool,
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
     pub weld: u32,
@@ -70,6 +74,13 @@ impl SamplerArgs {
             MethodArg::Hybrid => Method::Hybrid,
             MethodArg::MaskOnly => Method::MaskOnly,
         };
-        Ok(SamplerOptions { method, steps: self.steps, sigma: self.sigma, temperature: self.temperature, seed })
+        Ok(SamplerOptions {
+            method,
+            steps: self.steps,
+            sigma: self.sigma,
+            temperature: self.temperature,
+            remask_invalid: self.remask_invalid,
+            seed,
+        })
     }
 }

@@ -113,13 +113,14 @@ fn markdown(label: &str, title: &str, o: &EvalOptions, s: &Summary, rows: &[Row]
     let mut md = format!("# {title}\n\n");
     let _ = writeln!(
         md,
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
         o.sampler.steps,
         o.sampler.sigma,
         o.sampler.temperature,
+        o.sampler.remask_invalid,
         o.weld,
         o.metric_points
     );

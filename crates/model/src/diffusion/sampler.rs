@@ -33,13 +33,29 @@ pub struct SamplerOptions {
     /// σ: re-mask the refiner's tokens whose φ confidence is below this (hybrid only).
     pub sigma: f64,
     /// τ: 0 takes the argmax of the sculptor; > 0 samples from softmax(ℓ/τ).
+    ///
+    /// Greedy decoding is degenerate for this network at the first step: from 9N [MASK] tokens every
+    /// face has the same input and, with only relative (RoPE) positions, the same logits, so argmax
+    /// writes one face N times. Sampling (τ > 0, as training's refiner inputs are sampled) breaks
+    /// the symmetry.
     pub temperature: f64,
+    /// Also re-mask (before any low-φ token, within the same cap) every face of z that is
+    /// degenerate (a repeated vertex) or repeats an earlier face: they cannot survive decoding, and
+    /// re-masking them gives those positions another draw. An addition to Algorithm 2 (off = exact).
+    pub remask_invalid: bool,
     pub seed: u64,
 }
 
 impl Default for SamplerOptions {
     fn default() -> Self {
-        SamplerOptions { method: Method::Hybrid, steps: 50, sigma: 0.5, temperature: 0.0, seed: 0 }
+        SamplerOptions {
+            method: Method::Hybrid,
+            steps: 50,
+            sigma: 0.5,
+            temperature: 0.0,
+            remask_invalid: false,
+            seed: 0,
+        }
     }
 }
 
@@ -85,6 +101,22 @@ fn decode_row(row: &[f32], temperature: f64, rng: &mut impl Rng) -> u32 {
         }
     }
     best.1
+}
+
+/// The faces of `tokens` (9 per face) that cannot survive decoding: a repeated vertex, or the same
+/// vertex set as an earlier face.
+fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
+    let mut seen = std::collections::HashSet::new();
+    let mut bad = Vec::new();
+    for (f, face) in tokens.chunks_exact(9).enumerate() {
+        let mut v: [[u32; 3]; 3] =
+            [[face[0], face[1], face[2]], [face[3], face[4], face[5]], [face[6], face[7], face[8]]];
+        v.sort_unstable();
+        if v[0] == v[1] || v[1] == v[2] || !seen.insert(v) {
+            bad.push(f);
+        }
+    }
+    bad
 }
 
 /// Softmax probability of class `c` in `row`.
@@ -164,11 +196,16 @@ pub fn sample(
                 let (lu, phi) = logits_of(&y, t, Task::Refiner, true)?;
                 let z: Vec<u32> = (0..s).map(|i| decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng)).collect();
                 let phi = phi.expect("asked for φ");
-                // Line 3: re-mask where p < σ, the least confident first, at most `cap`.
-                let mut unsure: Vec<(f32, usize)> = (0..s)
-                    .map(|i| (1.0 / (1.0 + (-phi[i]).exp()), i))
-                    .filter(|&(p, _)| (p as f64) < opts.sigma)
-                    .collect();
+                // Line 3: re-mask where p < σ, the least confident first, at most `cap` (with
+                // `remask_invalid`, the tokens of faces that cannot be decoded count as p = −1).
+                let mut p: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
+                if opts.remask_invalid {
+                    for f in invalid_faces(&z) {
+                        p[f * 9..f * 9 + 9].fill(-1.0);
+                    }
+                }
+                let mut unsure: Vec<(f32, usize)> =
+                    (0..s).map(|i| (p[i], i)).filter(|&(p, _)| (p as f64) < opts.sigma || p < 0.0).collect();
                 unsure.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 unsure.truncate(cap);
                 on_step(&StepReport { step: k, steps: t_steps, tokens: &z, masked: unsure.len() });
@@ -231,7 +268,7 @@ mod tests {
         let vocab = Vocab::new(net.config().bins).unwrap();
         for method in [Method::Hybrid, Method::MaskOnly] {
             for (sigma, temperature) in [(0.0, 0.0), (0.9, 0.0), (1.1, 1.0)] {
-                let opts = SamplerOptions { method, steps: 4, sigma, temperature, seed: 2 };
+                let opts = SamplerOptions { method, steps: 4, sigma, temperature, remask_invalid: false, seed: 2 };
                 let mut seen = Vec::new();
                 let out =
                     sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |r| seen.push((r.step, r.masked))).unwrap();
@@ -251,6 +288,33 @@ mod tests {
                 assert_eq!(out, again);
             }
         }
+    }
+
+    #[test]
+    fn invalid_faces_are_degenerate_or_repeated() {
+        let a = [1, 2, 3, 4, 5, 6, 7, 8, 9];
+        let rotated = [4, 5, 6, 7, 8, 9, 1, 2, 3]; // same vertex set
+        let degenerate = [1, 2, 3, 1, 2, 3, 7, 8, 9];
+        let other = [1, 2, 3, 4, 5, 6, 9, 9, 9];
+        let seq: Vec<u32> = [a, rotated, degenerate, other].concat();
+        assert_eq!(invalid_faces(&seq), [1, 2]);
+    }
+
+    #[test]
+    fn remasking_invalid_faces_respects_the_cap_and_the_step_count() {
+        let (net, cloud) = setup();
+        let opts =
+            SamplerOptions { steps: 5, sigma: 0.0, temperature: 1.0, remask_invalid: true, ..Default::default() };
+        let mut seen = Vec::new();
+        let out = sample(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |r| seen.push(r.masked)).unwrap();
+        assert_eq!(out.len(), 54);
+        assert_eq!(seen.len(), 5);
+        assert_eq!(*seen.last().unwrap(), 0);
+        for (k, &m) in seen.iter().enumerate() {
+            assert!(m <= (54.0 * (1.0 - kappa((k + 1) as f64 / 5.0))).floor() as usize);
+        }
+        let again = sample(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |_| {}).unwrap();
+        assert_eq!(out, again, "seeded");
     }
 
     #[test]
