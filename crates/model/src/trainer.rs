@@ -19,7 +19,7 @@ use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Ite
 use crate::diffusion::batch::Batch;
 use crate::diffusion::losses::{mask_f32, weighted_cross_entropy};
 use crate::diffusion::noise::mask_noise;
-use crate::diffusion::optim::{AdamW, AdamWConfig};
+use crate::diffusion::optim::{AdamW, AdamWConfig, Cooldown};
 use crate::diffusion::{train_step, StepLosses, TrainOptions};
 use crate::encoder::Task;
 use crate::error::{ModelError, Result};
@@ -184,6 +184,13 @@ impl Trainer {
         let batch = Batch::new(&pairs, vocab, &self.device)?;
         let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
         train_step(&self.net, &batch, &mut self.opt, &self.settings.losses, &mut rng)
+    }
+
+    /// Set (or change) the learning-rate cool-down; it is stored with the settings, so later resumes
+    /// keep it. The only setting a resumed run may change: it does not alter the steps before it.
+    pub fn set_cooldown(&mut self, cooldown: Option<Cooldown>) {
+        self.settings.optim.cooldown = cooldown;
+        self.opt.set_cooldown(cooldown);
     }
 
     /// Sculptor masked-token loss and accuracy on the held-out validation shapes, at t ∈ {¼, ½, ¾}

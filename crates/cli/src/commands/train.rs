@@ -18,7 +18,7 @@ use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::render::{line_chart, Series};
 use tssr_mesh::shapes::{Family, Yaw};
 use tssr_model::data::{Curriculum, DataOptions, Source};
-use tssr_model::diffusion::optim::AdamWConfig;
+use tssr_model::diffusion::optim::{AdamWConfig, Cooldown};
 use tssr_model::diffusion::TrainOptions;
 use tssr_model::trainer::{TrainSettings, Trainer};
 
@@ -45,6 +45,10 @@ pub struct Args {
     /// Score the held-out validation shapes every this many steps (0: never).
     #[arg(long, default_value_t = 250)]
     val_every: u64,
+    /// Decay the learning rate linearly over the last STEPS steps before --steps, to FRACTION of it
+    /// (default 0.1): `STEPS[:FRACTION]`. Allowed with --resume (it changes no earlier step).
+    #[arg(long)]
+    cooldown: Option<String>,
     /// Print a plain log line every this many steps when stderr is not a terminal.
     #[arg(long, default_value_t = 25)]
     log_every: u64,
@@ -214,6 +218,22 @@ impl SettingsArgs {
     }
 }
 
+/// `STEPS[:FRACTION]` → a cool-down ending at `end`.
+fn parse_cooldown(spec: &str, end: u64) -> Result<Cooldown> {
+    let (n, f) = match spec.split_once(':') {
+        Some((n, f)) => (n, f.trim().parse::<f64>().with_context(|| format!("--cooldown {spec:?}: bad FRACTION"))?),
+        None => (spec, 0.1),
+    };
+    let n: u64 = n.trim().parse().with_context(|| format!("--cooldown {spec:?}: expected STEPS[:FRACTION]"))?;
+    if !(0.0..=1.0).contains(&f) {
+        bail!("--cooldown {spec:?}: FRACTION must be in [0, 1]");
+    }
+    if n == 0 || n > end {
+        bail!("--cooldown {spec:?}: STEPS must be in 1..={end} (--steps)");
+    }
+    Ok(Cooldown { start: end - n, end, final_fraction: f })
+}
+
 /// One line of `log.jsonl`.
 #[derive(serde::Serialize, serde::Deserialize, Default, Clone)]
 struct LogLine {
@@ -308,7 +328,10 @@ pub fn run(a: Args) -> Result<()> {
     let device = Device::Cpu;
     let mut trainer = if a.resume {
         if a.settings.any_given() {
-            bail!("--resume takes every setting from {}; give only --steps and the cadence flags", ckpt.display());
+            bail!(
+                "--resume takes every setting from {}; give only --steps, --cooldown and the cadence flags",
+                ckpt.display()
+            );
         }
         if !ckpt.exists() {
             bail!("{}: no checkpoint to resume from", ckpt.display());
@@ -321,6 +344,18 @@ pub fn run(a: Args) -> Result<()> {
         let (config, settings) = a.settings.build()?;
         Trainer::new(config, settings, &device)?
     };
+    if let Some(spec) = &a.cooldown {
+        let c = parse_cooldown(spec, a.steps)?;
+        // A cool-down may not rewrite steps already taken (resuming with the same one is fine).
+        if c.start < trainer.step_count() && trainer.settings().optim.cooldown != Some(c) {
+            bail!(
+                "--cooldown {spec:?} would start at step {}, before the run's step {}",
+                c.start,
+                trainer.step_count()
+            );
+        }
+        trainer.set_cooldown(Some(c));
+    }
     let run_json = serde_json::json!({ "config": trainer.config(), "settings": trainer.settings() });
     write_bytes_atomic(&a.out.join("run.json"), serde_json::to_string_pretty(&run_json)?.as_bytes())
         .with_context(|| format!("{}: cannot write", a.out.display()))?;

@@ -21,11 +21,43 @@ pub struct AdamWConfig {
     pub warmup: u64,
     /// Global gradient-norm clip.
     pub clip: f64,
+    /// An optional linear decay of the learning rate at the end of a run.
+    #[serde(default)]
+    pub cooldown: Option<Cooldown>,
+}
+
+/// The learning rate falls linearly from `lr` at step `start` to `lr · final_fraction` at step `end`
+/// and stays there.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Cooldown {
+    pub start: u64,
+    pub end: u64,
+    pub final_fraction: f64,
+}
+
+impl Cooldown {
+    /// The factor on the learning rate at `step`.
+    pub fn factor(&self, step: u64) -> f64 {
+        if step <= self.start || self.end <= self.start {
+            return if step > self.start { self.final_fraction } else { 1.0 };
+        }
+        let x = ((step - self.start) as f64 / (self.end - self.start) as f64).min(1.0);
+        1.0 + (self.final_fraction - 1.0) * x
+    }
 }
 
 impl Default for AdamWConfig {
     fn default() -> Self {
-        AdamWConfig { lr: 1e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.01, warmup: 1000, clip: 1.0 }
+        AdamWConfig {
+            lr: 1e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.01,
+            warmup: 1000,
+            clip: 1.0,
+            cooldown: None,
+        }
     }
 }
 
@@ -56,10 +88,16 @@ impl AdamW {
         self.step
     }
 
-    /// The learning rate of the next step.
+    /// The learning rate of the next step: warm-up, then the optional cool-down.
     pub fn lr(&self) -> f64 {
         let w = self.cfg.warmup.max(1) as f64;
-        self.cfg.lr * ((self.step + 1) as f64 / w).min(1.0)
+        let cool = self.cfg.cooldown.map_or(1.0, |c| c.factor(self.step));
+        self.cfg.lr * ((self.step + 1) as f64 / w).min(1.0) * cool
+    }
+
+    /// Change the cool-down (e.g. when a resumed run is extended); nothing else may change.
+    pub fn set_cooldown(&mut self, cooldown: Option<Cooldown>) {
+        self.cfg.cooldown = cooldown;
     }
 
     /// One update from `grads`; returns the gradient norm before clipping.
@@ -117,5 +155,35 @@ impl AdamW {
         }
         self.step = step;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warm_up_then_cool_down() {
+        let vm = VarMap::new();
+        let cfg = AdamWConfig {
+            lr: 1.0,
+            warmup: 10,
+            cooldown: Some(Cooldown { start: 100, end: 200, final_fraction: 0.1 }),
+            ..Default::default()
+        };
+        let mut opt = AdamW::new(&vm, cfg).unwrap();
+        let mut at = |step: u64| {
+            opt.step = step;
+            opt.lr()
+        };
+        assert!((at(0) - 0.1).abs() < 1e-12);
+        assert_eq!(at(50), 1.0);
+        assert_eq!(at(100), 1.0);
+        assert!((at(150) - 0.55).abs() < 1e-12);
+        assert!((at(200) - 0.1).abs() < 1e-12);
+        assert!((at(10_000) - 0.1).abs() < 1e-12);
+        // Settings saved before the field existed still load.
+        let old = r#"{"lr":1e-4,"beta1":0.9,"beta2":0.999,"eps":1e-8,"weight_decay":0.01,"warmup":500,"clip":1.0}"#;
+        assert_eq!(serde_json::from_str::<AdamWConfig>(old).unwrap().cooldown, None);
     }
 }
