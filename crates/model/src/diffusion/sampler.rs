@@ -48,14 +48,10 @@ pub struct SamplerOptions {
 
 impl Default for SamplerOptions {
     fn default() -> Self {
-        SamplerOptions {
-            method: Method::Hybrid,
-            steps: 50,
-            sigma: 0.5,
-            temperature: 0.0,
-            remask_invalid: false,
-            seed: 0,
-        }
+        // Tuned on 32 held-out validation shapes with the built-in model (weights/README.md):
+        // T = 5 beat T = 3, 10 and 20; τ = 1 beat 0.7 and greedy; re-masking invalid faces beat
+        // exact Algorithm 2; hybrid beat mask-only.
+        SamplerOptions { method: Method::Hybrid, steps: 5, sigma: 0.5, temperature: 1.0, remask_invalid: true, seed: 0 }
     }
 }
 
