@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tssr_mesh::io::{read_points, write_mesh};
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 use tssr_mesh::tokenizer::FaceCount;
@@ -103,14 +102,7 @@ pub fn run(a: Args) -> Result<()> {
         .condition(a.up, model.config().points, a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let bar = ProgressBar::with_draw_target(
-        Some(opts.steps as u64),
-        if tty { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
-    );
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]").expect("valid template"),
-    );
+    let bar = super::progress_bar(opts.steps as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
     let mut steps: Vec<Vec<u32>> = Vec::new();
     let keep_steps = a.save_steps.is_some();
     let start = Instant::now();

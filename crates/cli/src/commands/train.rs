@@ -13,7 +13,6 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use candle_core::Device;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::render::{line_chart, Series};
 use tssr_mesh::shapes::{Family, Yaw};
@@ -394,14 +393,7 @@ pub fn run(a: Args) -> Result<()> {
     }
 
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let bar = ProgressBar::with_draw_target(
-        Some(a.steps),
-        if tty { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
-    );
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]")
-            .expect("valid template"),
-    );
+    let bar = super::progress_bar(a.steps, "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]");
     bar.set_position(start);
     eprintln!(
         "training {} ({} params) from step {start} to {}: {}",
