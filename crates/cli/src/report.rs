@@ -10,7 +10,8 @@ use serde::Serialize;
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
-use tssr_model::evaluate::{summarize, Case, EvalOptions, Outcome, Row, Summary};
+use tssr_model::evaluate::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
+use tssr_model::generate::Model;
 
 pub struct Report {
     dir: PathBuf,
@@ -36,8 +37,27 @@ impl Report {
         Ok(Report { dir: dir.to_path_buf(), renders, rows: Vec::new() })
     }
 
+    /// Generate and measure every case (case `i` seeded by `i`), writing its files and logging a line.
+    pub fn evaluate_all(&mut self, model: &Model, cases: &[Case], opts: &EvalOptions) -> Result<()> {
+        for (i, case) in cases.iter().enumerate() {
+            let outcome = evaluate(model, case, i as u64, opts).with_context(|| format!("evaluating {}", case.name))?;
+            let r = self.add(case, outcome)?;
+            eprintln!(
+                "[{}/{}] {}: {} faces asked → {} after welding, F1 {} ({:.1} s)",
+                i + 1,
+                cases.len(),
+                r.name,
+                r.faces_asked,
+                r.faces_out,
+                r.metrics.map_or("—".into(), |m| format!("{:.3}", m.f1)),
+                r.seconds
+            );
+        }
+        Ok(())
+    }
+
     /// Write the files of one outcome and keep its row.
-    pub fn add(&mut self, case: &Case, outcome: Outcome) -> Result<&Row> {
+    fn add(&mut self, case: &Case, outcome: Outcome) -> Result<&Row> {
         let Outcome { row, condition, generation } = outcome;
         if !generation.mesh.is_empty() {
             write_mesh(&self.dir.join(format!("{}.obj", row.name)), &generation.mesh)?;

@@ -196,6 +196,13 @@ pub struct Summary {
     pub seconds_per_mesh: f64,
 }
 
+fn mean(v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -216,24 +223,18 @@ pub fn summarize(rows: &[Row]) -> Summary {
     // F1 and NC count a collapsed output as 0; distances are only defined for non-empty outputs.
     let with_zeros =
         |f: fn(&Metrics) -> f64| rows.iter().map(|r| r.metrics.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
-    let mean = |v: Vec<f64>| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let over = |stat: fn(Vec<f64>) -> f64| Metrics {
+        hd: stat(over_ok(|m| m.hd)),
+        cd_l1: stat(over_ok(|m| m.cd_l1)),
+        cd_l2: stat(over_ok(|m| m.cd_l2)),
+        nc: stat(with_zeros(|m| m.nc)),
+        f1: stat(with_zeros(|m| m.f1)),
+    };
     Summary {
         meshes: rows.len(),
         empty: rows.len() - ok.len(),
-        mean: Metrics {
-            hd: mean(over_ok(|m| m.hd)),
-            cd_l1: mean(over_ok(|m| m.cd_l1)),
-            cd_l2: mean(over_ok(|m| m.cd_l2)),
-            nc: mean(with_zeros(|m| m.nc)),
-            f1: mean(with_zeros(|m| m.f1)),
-        },
-        median: Metrics {
-            hd: median(over_ok(|m| m.hd)),
-            cd_l1: median(over_ok(|m| m.cd_l1)),
-            cd_l2: median(over_ok(|m| m.cd_l2)),
-            nc: median(with_zeros(|m| m.nc)),
-            f1: median(with_zeros(|m| m.f1)),
-        },
+        mean: over(mean),
+        median: over(median),
         clean: rows.iter().filter(|r| r.clean()).count() as f64 / n,
         watertight: rows.iter().filter(|r| r.topology.watertight).count() as f64 / n,
         faces_out_over_asked: rows.iter().map(|r| r.faces_out as f64 / r.faces_asked as f64).sum::<f64>() / n,

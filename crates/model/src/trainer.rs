@@ -203,22 +203,21 @@ impl Trainer {
     pub fn save(&self, path: &Path, wall_this_session: f64) -> Result<()> {
         let mut tensors = varmap_tensors(&self.varmap);
         tensors.extend(self.opt.state_tensors());
-        let md = BTreeMap::from([
-            (KEY_STEP.to_string(), self.step_count().to_string()),
-            (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
-            (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
-        ]);
-        checkpoint::save(path, &self.config, &tensors, &md)
+        checkpoint::save(path, &self.config, &tensors, &self.metadata(wall_this_session))
     }
 
     /// Save the weights alone (an inference checkpoint, a third the size of a training one).
     pub fn save_weights(&self, path: &Path, wall_this_session: f64) -> Result<()> {
-        let md = BTreeMap::from([
+        checkpoint::save(path, &self.config, &varmap_tensors(&self.varmap), &self.metadata(wall_this_session))
+    }
+
+    /// The metadata of both kinds of checkpoint: step, settings, training wall time so far.
+    fn metadata(&self, wall_this_session: f64) -> BTreeMap<String, String> {
+        BTreeMap::from([
             (KEY_STEP.to_string(), self.step_count().to_string()),
             (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
             (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
-        ]);
-        checkpoint::save(path, &self.config, &varmap_tensors(&self.varmap), &md)
+        ])
     }
 }
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
-use tssr_model::evaluate::{evaluate, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::evaluate::{procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
 
 use crate::commands::eval::trained_distribution;
 use crate::model_args::{CheckpointArg, SamplerArgs};
@@ -68,18 +68,7 @@ pub fn run(a: Args) -> Result<()> {
         cases.len()
     );
     let mut report = Report::new(&a.out, true)?;
-    for (i, case) in cases.iter().enumerate() {
-        let outcome = evaluate(&model, case, i as u64, &opts).with_context(|| format!("generating {}", case.name))?;
-        let r = report.add(case, outcome)?;
-        eprintln!(
-            "  {}: {} faces asked → {} after welding, F1 {} ({:.1} s)",
-            r.name,
-            r.faces_asked,
-            r.faces_out,
-            r.metrics.map_or("—".into(), |m| format!("{:.3}", m.f1)),
-            r.seconds
-        );
-    }
+    report.evaluate_all(&model, &cases, &opts)?;
     let (_, md) = report.finish("TSSR tiny (built-in)", &opts, "tssr demo: the built-in model on held-out inputs")?;
     println!("{md}");
     println!(

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
-use tssr_model::evaluate::{evaluate, folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::evaluate::{folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
 use tssr_model::generate::Model;
 use tssr_model::trainer::TrainSettings;
 
@@ -115,20 +115,7 @@ pub fn run(a: Args) -> Result<()> {
         metric_points: a.metric_points,
     };
     let mut report = Report::new(&a.out, !a.no_renders)?;
-    for (i, case) in cases.iter().enumerate() {
-        let outcome = evaluate(&model, case, i as u64, &opts).with_context(|| format!("evaluating {}", case.name))?;
-        let r = report.add(case, outcome)?;
-        eprintln!(
-            "[{}/{}] {}: {} → {} faces, F1 {} ({:.1} s)",
-            i + 1,
-            cases.len(),
-            r.name,
-            r.faces_asked,
-            r.faces_out,
-            r.metrics.map_or("—".into(), |m| format!("{:.3}", m.f1)),
-            r.seconds
-        );
-    }
+    report.evaluate_all(&model, &cases, &opts)?;
     let steps = model.trained_steps().map_or(String::new(), |s| format!(", {s} training steps"));
     let title = format!("{} on {}{steps}", a.label, a.data);
     let (_, md) = report.finish(&a.label, &opts, &title)?;
