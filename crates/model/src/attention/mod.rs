@@ -40,21 +40,32 @@ pub use plain::plain_attention;
 /// `[(f − faces) · k_per_face, (f + faces + 1) · k_per_face)` clipped to the key length.
 /// `q_per_face` / `k_per_face` are 9 at the token level, 3 at the vertex level and 1 at the face
 /// level; for cross-attention between levels they differ (e.g. 9 / 3).
+///
+/// A causal window (the autoregressive baseline) also hides every key after the query's own
+/// position: query `i` sees `[max(0, i − faces), i]` with one position per face.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Window {
-    /// Half-width of the window in faces (0 = only the query's own face).
+    /// Half-width of the window in faces (0 = only the query's own face; `usize::MAX`: unbounded).
     pub faces: usize,
     /// Query positions per face at the query's level.
     pub q_per_face: usize,
     /// Key positions per face at the key's level.
     pub k_per_face: usize,
+    /// Hide keys after the query's position (self-attention only: `q_per_face == k_per_face`).
+    pub causal: bool,
 }
 
 impl Window {
     /// A window of `faces` faces either side, for queries and keys at levels with the given number
     /// of positions per face.
     pub fn new(faces: usize, q_per_face: usize, k_per_face: usize) -> Self {
-        Self { faces, q_per_face, k_per_face }
+        Self { faces, q_per_face, k_per_face, causal: false }
+    }
+
+    /// Causal self-attention over the last `faces` positions and the query's own
+    /// (`usize::MAX`: every earlier position).
+    pub fn causal(faces: usize) -> Self {
+        Self { faces, q_per_face: 1, k_per_face: 1, causal: true }
     }
 
     /// The key positions `[lo, hi)` visible to query position `i`, clipped to `sk` keys
@@ -62,19 +73,31 @@ impl Window {
     pub fn key_range(&self, i: usize, sk: usize) -> (usize, usize) {
         let f = i / self.q_per_face;
         let lo = f.saturating_sub(self.faces).saturating_mul(self.k_per_face);
-        let hi = (f + self.faces + 1).saturating_mul(self.k_per_face);
+        let mut hi = f.saturating_add(self.faces).saturating_add(1).saturating_mul(self.k_per_face);
+        if self.causal {
+            hi = hi.min(i + 1);
+        }
         (lo.min(sk), hi.min(sk))
     }
 
     /// The query positions `[lo, hi)` that see key position `j`, clipped to `sq` queries. The
-    /// window relation is symmetric in faces, so this is [`Window::key_range`] with the roles swapped.
+    /// window relation is symmetric in faces, so this is [`Window::key_range`] with the roles swapped
+    /// (and, when causal, only the queries at or after `j`).
     pub fn query_range(&self, j: usize, sq: usize) -> (usize, usize) {
-        Window { faces: self.faces, q_per_face: self.k_per_face, k_per_face: self.q_per_face }.key_range(j, sq)
+        let (lo, hi) = Window::new(self.faces, self.k_per_face, self.q_per_face).key_range(j, sq);
+        if self.causal {
+            (lo.max(j).min(sq), hi)
+        } else {
+            (lo, hi)
+        }
     }
 
     fn validate(&self) -> Result<()> {
         if self.q_per_face == 0 || self.k_per_face == 0 {
             candle_core::bail!("attention window: q_per_face and k_per_face must be positive, got {self:?}");
+        }
+        if self.causal && self.q_per_face != self.k_per_face {
+            candle_core::bail!("attention window: a causal window needs q_per_face == k_per_face, got {self:?}");
         }
         Ok(())
     }

@@ -112,6 +112,17 @@ fn token_level_window() {
 }
 
 #[test]
+fn causal_windows() {
+    // Unbounded and local causal self-attention, with and without padding, over several tiles (the
+    // autoregressive baseline's training pass: forward and backward against the oracle).
+    for w in [Window::causal(usize::MAX), Window::causal(40)] {
+        compare(2, 2, 300, 300, 32, None, Some(w));
+        compare(2, 2, 300, 300, 32, Some(&length_mask(&[300, 173], 300)), Some(w));
+    }
+    compare(1, 2, 7, 7, 16, None, Some(Window::causal(usize::MAX)));
+}
+
+#[test]
 fn cross_level_windows() {
     // Token queries over vertex keys (9 / 3), vertex queries over face keys (3 / 1).
     compare(2, 2, 9 * 30, 3 * 30, 64, None, Some(Window::new(3, 9, 3)));
@@ -224,4 +235,10 @@ fn window_ranges() {
     assert_eq!(w.key_range(9 * 5 + 4, 100), (12, 21)); // face 5: key faces 4..=6
     assert_eq!(w.key_range(9 * 40, 100), (100, 100)); // past the keys
     assert_eq!(w.query_range(3 * 5, 1000), (9 * 4, 9 * 7)); // key face 5 is seen by query faces 4..=6
+    let c = Window::causal(2);
+    assert_eq!(c.key_range(0, 10), (0, 1));
+    assert_eq!(c.key_range(5, 10), (3, 6));
+    assert_eq!(c.query_range(5, 10), (5, 8)); // key 5 is seen by queries 5..=7
+    assert_eq!(Window::causal(usize::MAX).key_range(9, 100), (0, 10));
+    assert_eq!(Window::causal(usize::MAX).query_range(9, 100), (9, 100));
 }

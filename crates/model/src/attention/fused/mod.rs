@@ -235,7 +235,7 @@ impl Problem<'_> {
 /// `t / per_face` faces, so its scores are mostly (≥ 80% where the clamp allows) inside the band,
 /// while staying large enough for efficient tile products.
 fn band_tile(per_face: usize, w: Window) -> usize {
-    ((2 * w.faces + 1) * per_face / 4 / 16 * 16).clamp(16, 128)
+    (w.faces.saturating_mul(2).saturating_add(1).saturating_mul(per_face) / 4 / 16 * 16).clamp(16, 128)
 }
 
 /// A tile edge `≤ max` that covers `len` positions with as few tiles as `max` does, all of nearly
