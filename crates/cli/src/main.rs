@@ -18,6 +18,9 @@ mod report;
 #[derive(Parser)]
 #[command(name = "tssr", version, about = "TSSR: artist-style triangle meshes from point clouds (discrete diffusion)")]
 struct Cli {
+    /// CPU threads for the model's kernels (default: every core), e.g. to run two jobs side by side.
+    #[arg(long, global = true, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    threads: Option<u64>,
     #[command(subcommand)]
     command: Command,
 }
@@ -67,6 +70,11 @@ fn main() -> ExitCode {
         unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
     }
     let cli = Cli::parse(); // usage errors exit with 2
+    if let Some(n) = cli.threads {
+        // Read by rayon's global pool (not built yet: nothing has run in parallel) and by candle's
+        // matmul on every call.
+        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+    }
     let result = match cli.command {
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Tokenize(a) => commands::tokenize::run(a),

@@ -4,31 +4,51 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use candle_core::Device;
+use tssr_model::device::DeviceChoice;
 use tssr_model::diffusion::{Method, SamplerOptions};
 use tssr_model::generate::Model;
 
 /// The built-in model (committed under `weights/`, see `weights/README.md`).
 pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");
 
+/// Where the model runs.
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct DeviceArg {
+    /// cpu, cuda, cuda:N, or auto (CUDA when this binary has it and a device answers, else cpu).
+    #[arg(long, default_value = "auto")]
+    pub device: DeviceChoice,
+}
+
+impl DeviceArg {
+    /// Open the device and say in the log which it is.
+    pub fn open(&self) -> Result<Device> {
+        let opened = tssr_model::device::open(self.device)?;
+        eprintln!("device: {}", opened.description);
+        Ok(opened.device)
+    }
+}
+
 #[derive(clap::Args, Clone, Debug)]
 pub struct CheckpointArg {
     /// Model checkpoint (an inference or a training checkpoint). Default: the built-in model.
     #[arg(long, default_value = BUILTIN_WEIGHTS)]
     pub checkpoint: PathBuf,
+    #[command(flatten)]
+    pub device: DeviceArg,
 }
 
 impl CheckpointArg {
     pub fn load(&self) -> Result<Model> {
-        load_model(&self.checkpoint)
+        load_model(&self.checkpoint, &self.device.open()?)
     }
 }
 
 /// Load a model with a hint when the built-in weights are missing.
-pub fn load_model(path: &Path) -> Result<Model> {
+pub fn load_model(path: &Path, device: &Device) -> Result<Model> {
     if !path.exists() {
         anyhow::bail!("{}: no such checkpoint (train one with `tssr train`, or pass --checkpoint)", path.display());
     }
-    Model::load(path, &Device::Cpu).with_context(|| format!("cannot load the model from {}", path.display()))
+    Model::load(path, device).with_context(|| format!("cannot load the model from {}", path.display()))
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -57,6 +77,12 @@ pub struct SamplerArgs {
     /// Algorithm 2): true or false.
     #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
     pub remask_invalid: bool,
+    /// Stop after a step that re-masks nothing (hybrid), before --steps: true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().early_stop, action = clap::ArgAction::Set)]
+    pub early_stop: bool,
+    /// The AR baseline: sample among the K most likely tokens (0: all; with --temperature 0, greedy).
+    #[arg(long, default_value_t = 0)]
+    pub top_k: usize,
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
     pub weld: u32,
@@ -80,6 +106,8 @@ impl SamplerArgs {
             sigma: self.sigma,
             temperature: self.temperature,
             remask_invalid: self.remask_invalid,
+            early_stop: self.early_stop,
+            top_k: self.top_k,
             seed,
         })
     }

@@ -212,6 +212,8 @@ fn train_resume_generate_and_eval() {
         "6",
         "--steps",
         "3",
+        "--early-stop",
+        "false",
         "--weld",
         "0",
         "--out",
@@ -280,5 +282,55 @@ fn train_resume_generate_and_eval() {
         assert!(e.contains(needle), "{args:?}: the error must say {needle:?}: {e}");
         assert!(!e.contains("panicked"), "{e}");
         assert!(!refused.exists(), "{args:?} wrote an output");
+    }
+}
+
+/// The AR baseline through the same commands: `train --model ar`, `generate`, `eval`; and a CUDA
+/// device asked of a CPU build is a clear error that writes nothing.
+#[test]
+fn ar_baseline_trains_generates_and_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = d.join("ar");
+    let o = train_micro(d, &run, "2", &["--model", "ar"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = run.join("checkpoint.safetensors");
+    let info = tssr(&["info", "--checkpoint", s(&ckpt), "--json"]);
+    assert!(info.status.success(), "{}", stderr(&info));
+    assert!(String::from_utf8_lossy(&info.stdout).contains("\"ar\""), "the config says it is the AR baseline");
+    let rep = d.join("rep");
+    let o =
+        tssr(&["eval", "--checkpoint", s(&ckpt), "--data", "procedural:2", "--metric-points", "500", "--out", s(&rep)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(rep.join("report.json")).unwrap()).unwrap();
+    for row in v["rows"].as_array().unwrap() {
+        assert!(row["faces_out"].as_u64().unwrap() <= row["faces_asked"].as_u64().unwrap(), "{row}");
+    }
+    let out = d.join("ar.obj");
+    let o =
+        tssr(&["generate", "--checkpoint", s(&ckpt), "--input", s(&tetra_obj(d)), "--faces", "5", "--out", s(&out)]);
+    let e = stderr(&o);
+    assert!(o.status.success() || e.contains("collapsed"), "{e}");
+    if !cfg!(feature = "cuda") {
+        let refused = d.join("cuda.obj");
+        let o = tssr(&[
+            "generate",
+            "--device",
+            "cuda",
+            "--checkpoint",
+            s(&ckpt),
+            "--input",
+            s(&tetra_obj(d)),
+            "--faces",
+            "5",
+            "--out",
+            s(&refused),
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        assert!(stderr(&o).contains("built without CUDA"), "{}", stderr(&o));
+        assert!(!refused.exists());
+        let o =
+            tssr(&["generate", "--device", "tpu", "--input", s(&tetra_obj(d)), "--faces", "5", "--out", s(&refused)]);
+        assert_eq!(o.status.code(), Some(2), "a bad --device is a usage error: {}", stderr(&o));
     }
 }

@@ -64,21 +64,50 @@ impl Attention {
 
     /// x `[B, Sq, d]`, mem `[B, Sk, d_mem]` → `[B, Sq, d]`.
     pub fn forward(&self, x: &Tensor, mem: &Tensor, qs: Side, ks: Side, window: Option<Window>) -> Result<Tensor> {
-        // Separate k and v projections (not one split by `narrow`: see `SwiGlu`).
+        let q = self.queries(x, qs.rope, 0)?;
+        let (k, v) = self.keys_values(mem, ks.rope, 0)?;
+        self.attend(&q, &k, &v, ks.mask, window)
+    }
+
+    /// Queries `[B, H, Sq, hd]` of `x`: projected, qk-normed, then rotated as positions
+    /// `first..first + Sq` of `rope`.
+    pub fn queries(&self, x: &Tensor, rope: Option<&RopeTable>, first: usize) -> Result<Tensor> {
         let mut q = split_heads(&self.q.forward(x)?, self.heads)?; // [B, H, Sq, hd]
+        if let Some(qn) = &self.q_norm {
+            q = qn.forward(&q)?;
+        }
+        match rope {
+            Some(r) => Ok(r.apply_from(&q, first)?.contiguous()?),
+            None => Ok(q),
+        }
+    }
+
+    /// Keys and values `[B, H, Sk, hd]` of `mem` (keys qk-normed and rotated as positions
+    /// `first..first + Sk`): what a KV cache stores.
+    pub fn keys_values(&self, mem: &Tensor, rope: Option<&RopeTable>, first: usize) -> Result<(Tensor, Tensor)> {
+        // Separate k and v projections (not one split by `narrow`: see `SwiGlu`).
         let mut k = split_heads(&self.k.forward(mem)?, self.heads)?; // [B, H, Sk, hd]
         let v = split_heads(&self.v.forward(mem)?, self.heads)?;
-        if let (Some(qn), Some(kn)) = (&self.q_norm, &self.k_norm) {
-            q = qn.forward(&q)?;
+        if let Some(kn) = &self.k_norm {
             k = kn.forward(&k)?;
         }
-        if let Some(r) = qs.rope {
-            q = r.apply(&q)?.contiguous()?;
+        if let Some(r) = rope {
+            k = r.apply_from(&k, first)?.contiguous()?;
         }
-        if let Some(r) = ks.rope {
-            k = r.apply(&k)?.contiguous()?;
-        }
-        let y = attention(&q, &k, &v, &AttnSpec { key_mask: ks.mask, window, scale: self.scale })?;
+        Ok((k, v))
+    }
+
+    /// Attention of prepared queries over prepared keys and values, heads merged and projected:
+    /// `[B, Sq, d]`.
+    pub fn attend(
+        &self,
+        q: &Tensor,
+        k: &Tensor,
+        v: &Tensor,
+        key_mask: Option<&Tensor>,
+        window: Option<Window>,
+    ) -> Result<Tensor> {
+        let y = attention(q, k, v, &AttnSpec { key_mask, window, scale: self.scale })?;
         Ok(self.out.forward(&merge_heads(&y)?)?)
     }
 }

@@ -103,7 +103,9 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
             Some(t) if t.dims() != shape.as_slice() => {
                 problems.push(format!("{name} has shape {:?}, the config needs {shape:?}", t.dims()))
             }
-            Some(t) if t.dtype() != DType::F32 => problems.push(format!("{name} is {:?}, expected f32", t.dtype())),
+            Some(t) if !matches!(t.dtype(), DType::F32 | DType::F16 | DType::BF16) => {
+                problems.push(format!("{name} is {:?}, expected f32 (or f16 / bf16 weights)", t.dtype()))
+            }
             _ => {}
         }
     }
@@ -128,19 +130,25 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
     {
         let mut data = varmap.data().lock().expect("varmap lock");
         for name in expected.keys() {
-            data.insert(name.clone(), Var::from_tensor(&tensors[name])?);
+            // Half-precision exports are widened: the model computes in f32.
+            data.insert(name.clone(), Var::from_tensor(&tensors[name].to_dtype(DType::F32)?)?);
         }
     }
     Ok(Loaded { config, varmap, extra, metadata })
 }
 
-/// Write the model weights of checkpoint `src` (and its metadata) to `dst`, dropping every other
-/// tensor (e.g. optimiser state): an inference checkpoint. Returns the bytes written.
-pub fn export_weights(src: &Path, dst: &Path, extra_prefixes: &[&str]) -> Result<u64> {
+/// Write the model weights of checkpoint `src` (and its metadata) to `dst` as `dtype` (f32, or f16 /
+/// bf16 at half the size; loading widens them to f32), dropping every other tensor (e.g. optimiser
+/// state): an inference checkpoint. Returns the bytes written.
+pub fn export_weights(src: &Path, dst: &Path, extra_prefixes: &[&str], dtype: DType) -> Result<u64> {
     let loaded = load(src, &Device::Cpu, extra_prefixes)?;
     let md: BTreeMap<String, String> =
         loaded.metadata.into_iter().filter(|(k, _)| k != FORMAT_KEY && k != CONFIG_KEY).collect();
-    save(dst, &loaded.config, &varmap_tensors(&loaded.varmap), &md)?;
+    let tensors = varmap_tensors(&loaded.varmap)
+        .into_iter()
+        .map(|(k, t)| Ok((k, t.to_dtype(dtype)?)))
+        .collect::<Result<BTreeMap<_, _>>>()?;
+    save(dst, &loaded.config, &tensors, &md)?;
     Ok(std::fs::metadata(dst).map(|m| m.len()).unwrap_or(0))
 }
 
@@ -187,11 +195,29 @@ mod tests {
         with_state.insert("optim.m.x".into(), Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap());
         let (src, dst) = (dir.path().join("train.safetensors"), dir.path().join("w.safetensors"));
         save(&src, &tiny(), &with_state, &BTreeMap::from([("step".to_string(), "9".to_string())])).unwrap();
-        export_weights(&src, &dst, &["optim."]).unwrap();
+        export_weights(&src, &dst, &["optim."], DType::F32).unwrap();
         let l = load(&dst, &Device::Cpu, &[]).unwrap();
         assert!(l.extra.is_empty());
         assert_eq!(l.metadata["step"], "9");
         assert_eq!(varmap_tensors(&l.varmap).len(), vm.all_vars().len());
+    }
+
+    /// f16 exports are half the size and load back as f32 within f16 rounding.
+    #[test]
+    fn half_precision_exports_load_as_f32() {
+        let dir = tempfile::tempdir().unwrap();
+        let (src, vm) = saved(dir.path());
+        let (full, half) = (dir.path().join("f32.safetensors"), dir.path().join("f16.safetensors"));
+        let n32 = export_weights(&src, &full, &[], DType::F32).unwrap();
+        let n16 = export_weights(&src, &half, &[], DType::F16).unwrap();
+        assert!((n16 as f64) < 0.55 * n32 as f64, "{n16} vs {n32} bytes");
+        let l = load(&half, &Device::Cpu, &[]).unwrap();
+        for (k, t) in varmap_tensors(&vm) {
+            let u = &varmap_tensors(&l.varmap)[&k];
+            assert_eq!(u.dtype(), DType::F32, "{k}");
+            let err: f32 = (&t - u).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap();
+            assert!(err <= 1e-2, "{k}: {err}");
+        }
     }
 
     #[test]

@@ -14,6 +14,25 @@ pub enum RopeKind {
     OneD,
 }
 
+/// Which network a config builds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Arch {
+    /// The TSSR hourglass denoiser (method.md §3).
+    #[default]
+    Tssr,
+    /// The autoregressive baseline (MeshAnything / BPT family): a causal decoder of `layers`
+    /// blocks at width `d_model` with cross-attention to the same point encoder's latents
+    /// ([`crate::ar`]).
+    Ar { layers: usize },
+}
+
+impl Arch {
+    pub fn is_tssr(&self) -> bool {
+        *self == Arch::Tssr
+    }
+}
+
 /// Local attention windows per level, in faces: a query in face f sees keys in faces [f − w, f + w].
 /// `None` is full attention.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,6 +49,9 @@ pub struct Config {
     /// Preset name this config came from (informational).
     #[serde(default)]
     pub name: String,
+    /// The network: TSSR (the default, omitted when written) or the AR baseline.
+    #[serde(default, skip_serializing_if = "Arch::is_tssr")]
+    pub arch: Arch,
     /// V: quantisation bins per axis; the vocabulary is V + 4 ids and the head predicts V classes.
     pub bins: u32,
     /// d: width of the hourglass.
@@ -63,6 +85,7 @@ impl Config {
     pub fn tiny() -> Config {
         Config {
             name: "tiny".into(),
+            arch: Arch::Tssr,
             bins: 128,
             d_model: 128,
             heads: 4,
@@ -201,6 +224,9 @@ impl Config {
         }
         if self.depth[0] % 2 != 0 || self.depth[1] % 2 != 0 {
             return bad(format!("depth a and b must be even, got {:?}", self.depth));
+        }
+        if self.arch == (Arch::Ar { layers: 0 }) {
+            return bad("the AR baseline needs at least 1 layer".into());
         }
         if self.condition_interval == 0 {
             return bad("condition_interval must be at least 1".into());

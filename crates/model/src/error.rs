@@ -7,6 +7,8 @@ pub enum ModelError {
     Config(String),
     #[error("invalid input: {0}")]
     Input(String),
+    #[error("device: {0}")]
+    Device(String),
     #[error("checkpoint {path}: {problem}")]
     Checkpoint { path: String, problem: String },
     #[error(transparent)]

@@ -263,7 +263,7 @@ mod tests {
     #[test]
     fn an_evaluation_measures_every_case_and_summarises() {
         let cfg = Config { max_faces: 40, ..Config::micro() };
-        let model = Model::from_network(seeded_network(&cfg, 1, &Device::Cpu).unwrap().1);
+        let model = Model::from_network(crate::arch::Network::Tssr(seeded_network(&cfg, 1, &Device::Cpu).unwrap().1));
         let shapes = ShapeOptions { max_faces: 40, ..Default::default() };
         let cases = procedural_cases(3, HeldOut::Test { first: 0 }, &shapes).unwrap();
         assert_eq!(cases.len(), 3);

@@ -2,8 +2,9 @@
 //!
 //! 1. [`Condition`]: a mesh or a point cloud in the user's frame → the model's input cloud in the
 //!    tokenizer's unit frame (the same normalisation as training), remembering the frame.
-//! 2. [`Model::generate`]: Algorithm 2 for N faces → tokens → detokenize with welding (near-miss
-//!    vertices merged, collapsed faces dropped) → the mesh mapped back to the user's frame.
+//! 2. [`Model::generate`]: Algorithm 2 for N faces (or, for the AR baseline, token-by-token decoding
+//!    up to [EOS] or N faces) → tokens → detokenize with welding (near-miss vertices merged,
+//!    collapsed faces dropped) → the mesh mapped back to the user's frame.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -17,12 +18,13 @@ use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
 
+use crate::ar::decode::ArOptions;
+use crate::arch::Network;
 use crate::checkpoint;
 use crate::config::Config;
 use crate::diffusion::optim::AdamW;
-use crate::diffusion::sampler::{sample, SamplerOptions, StepReport};
+use crate::diffusion::sampler::{cloud_tensor, sample, SamplerOptions, StepReport};
 use crate::error::{ModelError, Result};
-use crate::network::TssrNet;
 
 /// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
 /// the unit frame back onto the input.
@@ -76,7 +78,9 @@ impl Condition {
 /// What [`Model::generate`] produced.
 #[derive(Clone, Debug)]
 pub struct Generation {
-    /// The sampler's 9N tokens.
+    /// The faces asked for.
+    pub asked: FaceCount,
+    /// The sampler's tokens: 9N for TSSR, up to 9N for the AR baseline (it may stop at [EOS]).
     pub tokens: TokenSeq,
     /// The decoded (welded) mesh in the unit frame, z up.
     pub unit: Mesh,
@@ -85,15 +89,15 @@ pub struct Generation {
 }
 
 impl Generation {
-    /// Faces asked for (the sampler always emits exactly this many).
+    /// Faces asked for (TSSR always emits exactly this many).
     pub fn faces_asked(&self) -> usize {
-        self.tokens.num_faces()
+        self.asked.get()
     }
 }
 
-/// A network ready for inference, with the checkpoint's metadata.
+/// A network ready for inference (TSSR or the AR baseline), with the checkpoint's metadata.
 pub struct Model {
-    net: TssrNet,
+    net: Network,
     metadata: BTreeMap<String, String>,
 }
 
@@ -102,18 +106,18 @@ impl Model {
     /// state is ignored), checking every name and shape against its config.
     pub fn load(path: &Path, device: &Device) -> Result<Model> {
         let loaded = checkpoint::load(path, device, &[AdamW::PREFIX])?;
-        let net = TssrNet::new(&loaded.config, VarBuilder::from_varmap(&loaded.varmap, DType::F32, device))?;
+        let net = Network::new(&loaded.config, VarBuilder::from_varmap(&loaded.varmap, DType::F32, device))?;
         Ok(Model { net, metadata: loaded.metadata })
     }
 
-    pub fn from_network(net: TssrNet) -> Model {
+    pub fn from_network(net: Network) -> Model {
         Model { net, metadata: BTreeMap::new() }
     }
 
     pub fn config(&self) -> &Config {
         self.net.config()
     }
-    pub fn network(&self) -> &TssrNet {
+    pub fn network(&self) -> &Network {
         &self.net
     }
     pub fn metadata(&self) -> &BTreeMap<String, String> {
@@ -137,7 +141,8 @@ impl Model {
         Ok(())
     }
 
-    /// Algorithm 2 for `faces` faces on `cond`, decoded with vertices welded within `weld` bins.
+    /// Algorithm 2 for `faces` faces on `cond` (the AR baseline: decoding until [EOS] or `faces`
+    /// faces, with `opts`' temperature and seed), decoded with vertices welded within `weld` bins.
     pub fn generate(
         &self,
         cond: &Condition,
@@ -147,10 +152,26 @@ impl Model {
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
         self.check_faces(faces)?;
-        let tokens = sample(&self.net, &cond.cloud, faces, opts, on_step)?;
+        let tokens = match &self.net {
+            Network::Tssr(net) => sample(net, &cond.cloud, faces, opts, on_step)?,
+            Network::Ar(net) => {
+                let mut on_step = on_step;
+                let points = cloud_tensor(self.config(), &cond.cloud, net.device())?;
+                let ar = ArOptions {
+                    max_faces: faces.get(),
+                    min_faces: 0,
+                    temperature: opts.temperature,
+                    top_k: opts.top_k,
+                    seed: opts.seed,
+                };
+                let tokens = crate::ar::decode::generate(net, &points, &ar, |_| {})?;
+                on_step(&StepReport { step: 0, steps: 1, tokens: tokens.as_slice(), masked: 0 });
+                tokens
+            }
+        };
         let unit = self.decode(tokens.as_slice(), weld);
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { tokens, unit, mesh })
+        Ok(Generation { asked: faces, tokens, unit, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
@@ -168,7 +189,7 @@ mod tests {
 
     fn model() -> Model {
         let cfg = Config { max_faces: 12, ..Config::micro() };
-        Model::from_network(seeded_network(&cfg, 3, &Device::Cpu).unwrap().1)
+        Model::from_network(Network::Tssr(seeded_network(&cfg, 3, &Device::Cpu).unwrap().1))
     }
 
     #[test]

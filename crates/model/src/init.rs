@@ -86,11 +86,21 @@ impl SimpleBackend for Seeded<'_> {
 /// A freshly initialised network for `cfg`, its weights drawn from `seed`: the same seed gives the
 /// same weights on every machine.
 pub fn seeded_network(cfg: &Config, seed: u64, device: &Device) -> Result<(VarMap, TssrNet)> {
+    seeded(cfg, seed, device, TssrNet::new)
+}
+
+/// [`seeded_network`] for any network `build` makes from a config (e.g. [`crate::arch::Network::new`]).
+pub fn seeded<N>(
+    cfg: &Config,
+    seed: u64,
+    device: &Device,
+    build: impl FnOnce(&Config, VarBuilder) -> Result<N>,
+) -> Result<(VarMap, N)> {
     let varmap = VarMap::new();
     let net = {
         let backend = Seeded { varmap: &varmap, seed, lock: Mutex::new(()) };
         let vb = VarBuilder::from_backend(Box::new(backend), DType::F32, device.clone());
-        TssrNet::new(cfg, vb)?
+        build(cfg, vb)?
     };
     Ok((varmap, net))
 }

@@ -2,11 +2,14 @@
 //! levels with multi-level RoPE, level cross-attention and a Perceiver point encoder, plus a fused
 //! FlashAttention-2 kernel for CPU.
 
+pub mod ar;
+pub mod arch;
 pub mod attention;
 pub mod block;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod device;
 pub mod diffusion;
 pub mod encoder;
 pub mod error;

@@ -76,6 +76,9 @@ pub struct TssrNet {
 impl TssrNet {
     pub fn new(cfg: &Config, vb: VarBuilder) -> Result<TssrNet> {
         cfg.validate()?;
+        if !cfg.arch.is_tssr() {
+            return Err(ModelError::Config("this config builds the AR baseline, not TSSR".into()));
+        }
         let d = cfg.d_model;
         let n = cfg.stack_sizes();
         let first: Vec<usize> = n.iter().scan(0, |acc, &k| Some(std::mem::replace(acc, *acc + k))).collect();
@@ -106,9 +109,13 @@ impl TssrNet {
         &self.cfg
     }
 
+    pub fn device(&self) -> &Device {
+        self.embed.embeddings().device()
+    }
+
     /// The local window of a level (as `q_per_face`/`k_per_face` positions), `None` = full attention.
     fn window(&self, faces: Option<usize>, q_per_face: usize, k_per_face: usize) -> Option<Window> {
-        faces.map(|faces| Window { faces, q_per_face, k_per_face })
+        faces.map(|faces| Window::new(faces, q_per_face, k_per_face))
     }
 
     /// One pass. x `[B, S]` u32 ids (S a multiple of 9), `levels` from [`LevelInputs::new`],

@@ -9,9 +9,9 @@ use candle_core::{DType, Device, Shape, Tensor};
 use candle_nn::var_builder::SimpleBackend;
 use candle_nn::VarBuilder;
 
+use crate::arch::Network;
 use crate::config::Config;
 use crate::error::Result;
-use crate::network::TssrNet;
 
 #[derive(Default)]
 struct ShapeRecorder {
@@ -42,7 +42,7 @@ impl SimpleBackend for &ShapeRecorder {
 pub fn parameter_shapes(cfg: &Config) -> Result<BTreeMap<String, Vec<usize>>> {
     let rec = ShapeRecorder::default();
     let vb = VarBuilder::from_backend(Box::new(&rec), DType::F32, Device::Cpu);
-    TssrNet::new(cfg, vb)?;
+    Network::new(cfg, vb)?;
     Ok(rec.shapes.into_inner().expect("recorder lock"))
 }
 
@@ -61,8 +61,10 @@ pub fn parameter_counts(cfg: &Config) -> Result<BTreeMap<String, usize>> {
 
 /// The part a parameter belongs to.
 fn part_of(name: &str) -> &'static str {
-    if name.starts_with("context.encoder") {
+    if name.starts_with("context.encoder") || name.starts_with("encoder.") {
         "encoder"
+    } else if name.starts_with("blocks.") || name.starts_with("slot") || name.starts_with("norm") {
+        "decoder" // the AR baseline
     } else if name.starts_with("context.") {
         "context_tokens"
     } else if name.starts_with("classifier") {
@@ -79,6 +81,7 @@ fn part_of(name: &str) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::network::TssrNet;
     use candle_nn::VarMap;
 
     #[test]

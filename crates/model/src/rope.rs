@@ -69,6 +69,15 @@ pub fn angles(pos: &[i64], chunks: &[usize], theta: f64) -> Vec<f64> {
     out
 }
 
+/// x·cos + rotate_half(x)·sin for tables `[S, hd]` broadcast over `x` `[B, H, S, hd]`.
+fn rotate(x: &Tensor, cos: &Tensor, sin: &Tensor) -> Result<Tensor> {
+    let hd = x.dim(D::Minus1)?;
+    let x1 = x.narrow(D::Minus1, 0, hd / 2)?;
+    let x2 = x.narrow(D::Minus1, hd / 2, hd / 2)?;
+    let rot = Tensor::cat(&[&x2.neg()?, &x1], D::Minus1)?;
+    Ok((x.broadcast_mul(&cos.to_dtype(x.dtype())?)? + rot.broadcast_mul(&sin.to_dtype(x.dtype())?)?)?)
+}
+
 /// cos and sin tables `[len, hd]` for one level (each angle repeated for both halves).
 #[derive(Clone, Debug)]
 pub struct RopeTable {
@@ -109,13 +118,24 @@ impl RopeTable {
 
     /// The composite of candle ops (any device; the oracle of the fused kernel).
     pub fn apply_composite(&self, x: &Tensor) -> Result<Tensor> {
-        let hd = x.dim(D::Minus1)?;
-        let x1 = x.narrow(D::Minus1, 0, hd / 2)?;
-        let x2 = x.narrow(D::Minus1, hd / 2, hd / 2)?;
-        let rot = Tensor::cat(&[&x2.neg()?, &x1], D::Minus1)?;
-        let cos = self.cos.to_dtype(x.dtype())?;
-        let sin = self.sin.to_dtype(x.dtype())?;
-        Ok((x.broadcast_mul(&cos)? + rot.broadcast_mul(&sin)?)?)
+        rotate(x, &self.cos, &self.sin)
+    }
+
+    /// Rotate `x` `[B, H, S, hd]` as positions `first..first + S` of the table (a decoding step
+    /// with a KV cache rotates one position at a time). The whole table is [`RopeTable::apply`].
+    pub fn apply_from(&self, x: &Tensor, first: usize) -> Result<Tensor> {
+        let s = x.dim(2)?;
+        if first == 0 && s == self.len() {
+            return self.apply(x);
+        }
+        if first + s > self.len() {
+            return Err(crate::error::ModelError::Input(format!(
+                "rotary positions {first}..{} are past the table's {}",
+                first + s,
+                self.len()
+            )));
+        }
+        rotate(x, &self.cos.narrow(0, first, s)?, &self.sin.narrow(0, first, s)?)
     }
 
     pub fn len(&self) -> usize {

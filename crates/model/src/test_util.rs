@@ -1,8 +1,29 @@
 //! Helpers shared by the unit tests.
 
-use candle_core::Tensor;
+use candle_core::{Device, Tensor};
+use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::shapes::{generate, ShapeOptions};
+use tssr_mesh::tokenizer::{tokenize, TokenizerOptions, UpAxis, Vocab};
+
+use crate::config::Config;
+use crate::diffusion::batch::Batch;
 
 /// max |a − b| over all elements.
 pub(crate) fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
     (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+}
+
+/// A batch of two procedural shapes (seeds `first`, `first + 1`) of at most `max_faces` faces, with
+/// point clouds of the config's size.
+pub(crate) fn shape_batch(cfg: &Config, first: u64, max_faces: usize) -> Batch {
+    let vocab = Vocab::new(cfg.bins).unwrap();
+    let opts = ShapeOptions { max_faces, ..Default::default() };
+    let shapes: Vec<_> = (first..first + 2).map(|s| generate(s, &opts).mesh).collect();
+    let toks: Vec<_> = shapes
+        .iter()
+        .map(|m| tokenize(m, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true }).unwrap().tokens)
+        .collect();
+    let clouds: Vec<_> = shapes.iter().map(|m| sample_surface(m, cfg.points, 0).unwrap()).collect();
+    let items: Vec<_> = toks.iter().zip(&clouds).collect();
+    Batch::new(&items, vocab, &Device::Cpu).unwrap()
 }

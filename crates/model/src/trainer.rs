@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tssr_mesh::tokenizer::Vocab;
 
+use crate::arch::Network;
 use crate::checkpoint::{self, varmap_tensors};
 use crate::config::Config;
 use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item};
@@ -23,7 +24,7 @@ use crate::diffusion::optim::{AdamW, AdamWConfig, Cooldown};
 use crate::diffusion::{train_step, StepLosses, TrainOptions};
 use crate::encoder::Task;
 use crate::error::{ModelError, Result};
-use crate::init::seeded_network;
+use crate::init::seeded;
 use crate::network::{LevelInputs, TssrNet};
 
 const TAG_NOISE: u64 = 6;
@@ -66,7 +67,8 @@ impl Default for TrainSettings {
     }
 }
 
-/// Validation of the sculptor on held-out shapes: masked-token CE and accuracy at fixed t.
+/// Validation on held-out shapes: the sculptor's masked-token CE and accuracy at fixed t (TSSR), or
+/// the next-token CE and accuracy (the AR baseline).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Validation {
     pub mask_loss: f64,
@@ -78,7 +80,7 @@ pub struct Trainer {
     config: Config,
     settings: TrainSettings,
     varmap: VarMap,
-    net: TssrNet,
+    net: Network,
     opt: AdamW,
     data: Dataset,
     scans: Vec<(PathBuf, FolderScan)>,
@@ -98,7 +100,7 @@ impl Trainer {
                 settings.data.max_faces, config.max_faces
             )));
         }
-        let (varmap, net) = seeded_network(&config, derive(settings.seed, TAG_INIT, 0), device)?;
+        let (varmap, net) = seeded(&config, derive(settings.seed, TAG_INIT, 0), device, Network::new)?;
         Trainer::assemble(config, settings, varmap, net, device, 0.0)
     }
 
@@ -106,7 +108,7 @@ impl Trainer {
         config: Config,
         settings: TrainSettings,
         varmap: VarMap,
-        net: TssrNet,
+        net: Network,
         device: &Device,
         wall_before: f64,
     ) -> Result<Trainer> {
@@ -137,7 +139,7 @@ impl Trainer {
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| bad("no step in the metadata".into()))?;
         let wall: f64 = loaded.metadata.get(KEY_WALL).and_then(|s| s.parse().ok()).unwrap_or(0.0);
-        let net = TssrNet::new(
+        let net = Network::new(
             &loaded.config,
             candle_nn::VarBuilder::from_varmap(&loaded.varmap, candle_core::DType::F32, device),
         )?;
@@ -152,7 +154,7 @@ impl Trainer {
     pub fn settings(&self) -> &TrainSettings {
         &self.settings
     }
-    pub fn net(&self) -> &TssrNet {
+    pub fn net(&self) -> &Network {
         &self.net
     }
     pub fn varmap(&self) -> &VarMap {
@@ -182,8 +184,13 @@ impl Trainer {
         let items = self.data.batch(step)?;
         let pairs: Vec<_> = items.iter().map(|i| (&i.tokens, &i.cloud)).collect();
         let batch = Batch::new(&pairs, vocab, &self.device)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
-        train_step(&self.net, &batch, &mut self.opt, &self.settings.losses, &mut rng)
+        match &self.net {
+            Network::Tssr(net) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
+                train_step(net, &batch, &mut self.opt, &self.settings.losses, &mut rng)
+            }
+            Network::Ar(net) => crate::ar::train::step(net, &batch, &mut self.opt),
+        }
     }
 
     /// Set (or change) the learning-rate cool-down; it is stored with the settings, so later resumes
@@ -194,9 +201,21 @@ impl Trainer {
     }
 
     /// Sculptor masked-token loss and accuracy on the held-out validation shapes, at t ∈ {¼, ½, ¾}
-    /// with fixed masks (no gradient, no update).
+    /// with fixed masks (TSSR), or their next-token loss and accuracy (AR); no gradient, no update.
     pub fn validate(&self) -> Result<Validation> {
-        validate(&self.net, &self.validation, self.settings.seed, &self.device)
+        match &self.net {
+            Network::Tssr(net) => validate(net, &self.validation, self.settings.seed, &self.device),
+            Network::Ar(net) => {
+                let vocab = Vocab::new(self.config.bins)?;
+                let batches = self
+                    .validation
+                    .iter()
+                    .map(|i| Batch::new(&[(&i.tokens, &i.cloud)], vocab, &self.device))
+                    .collect::<Result<Vec<_>>>()?;
+                let (mask_loss, masked_accuracy) = crate::ar::train::evaluate(net, &batches)?;
+                Ok(Validation { mask_loss, masked_accuracy })
+            }
+        }
     }
 
     /// Save the run (weights, optimiser moments, step, settings, wall time so far) atomically.
@@ -271,9 +290,15 @@ mod tests {
     }
 
     /// An interrupted run (save after 2 steps, resume, 2 more) ends with bit-identical weights and
-    /// optimiser state to an uninterrupted run of 4 steps.
+    /// optimiser state to an uninterrupted run of 4 steps: TSSR and the AR baseline.
     #[test]
     fn resume_is_bit_identical() {
+        resume_is_bit_identical_for(micro());
+        resume_is_bit_identical_for(Config { arch: crate::config::Arch::Ar { layers: 2 }, ..micro() });
+    }
+
+    fn resume_is_bit_identical_for(cfg: Config) {
+        let micro = || cfg.clone();
         let dev = Device::Cpu;
         let mut full = Trainer::new(micro(), settings(), &dev).unwrap();
         let mut losses_full = Vec::new();

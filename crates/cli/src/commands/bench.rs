@@ -16,6 +16,10 @@ pub enum Bench {
     Mesh(MeshArgs),
     /// The network: forward (sculptor + refiner) and train-step times, GFLOP/s against the matmul peak.
     Model(super::bench_model::Args),
+    /// Generation cost: hybrid TSSR (T steps) vs the KV-cached AR baseline of matched size, per N.
+    Generate(super::bench_generate::Args),
+    /// A device against the CPU: ops and a forward pass (max abs difference), train-step times.
+    Device(super::bench_device::Args),
 }
 
 #[derive(clap::Args)]
@@ -34,6 +38,8 @@ pub fn run(b: Bench) -> Result<()> {
     match b {
         Bench::Mesh(a) => mesh(a),
         Bench::Model(a) => super::bench_model::run(a),
+        Bench::Generate(a) => super::bench_generate::run(a),
+        Bench::Device(a) => super::bench_device::run(a),
     }
 }
 

@@ -34,6 +34,8 @@ pub struct Args {
     /// Only the forward passes (no training step).
     #[arg(long)]
     forward_only: bool,
+    #[command(flatten)]
+    device: crate::model_args::DeviceArg,
     #[arg(long)]
     json: bool,
 }
@@ -50,7 +52,7 @@ fn matmul_peak(n: usize) -> Result<f64> {
 }
 
 /// `batch` items of exactly `faces` faces (prefixes of a dense sphere's token sequence) with points.
-fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize) -> Result<Batch> {
+pub(super) fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize, device: &Device) -> Result<Batch> {
     let vocab = Vocab::new(cfg.bins)?;
     let rings = ((faces as f64 / 4.0).sqrt().ceil() as u32 + 2).max(4);
     let mesh = dense_sphere(rings, 2 * rings, 0.05);
@@ -59,12 +61,12 @@ fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize) -> Result<Ba
     let seq = TokenSeq::new(t.tokens.as_slice()[..9 * faces].to_vec())?;
     let cloud = sample_surface(&mesh, cfg.points, 0)?;
     let items: Vec<(&TokenSeq, &tssr_mesh::PointCloud)> = (0..batch).map(|_| (&seq, &cloud)).collect();
-    Ok(Batch::new(&items, vocab, &Device::Cpu)?)
+    Ok(Batch::new(&items, vocab, device)?)
 }
 
 /// The sampler's work per step, without gradients: encoder, sculptor, argmax fill, refiner with φ.
 fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
-    let dev = Device::Cpu;
+    let dev = net.device().clone();
     let (b, s) = (batch.b, batch.s);
     let mask = net.config().bins;
     let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
@@ -77,7 +79,8 @@ fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
     let y = l_m.argmax(2)?;
     let ctx = net.context_tokens(&lat, &t, Task::Refiner)?;
     let o = net.forward(&y, &levels, &ctx, true)?;
-    std::hint::black_box(o.logits.argmax(2)?);
+    // Read back: on a GPU this waits for the kernels.
+    std::hint::black_box(o.logits.argmax(2)?.to_device(&Device::Cpu)?);
     Ok(())
 }
 
@@ -86,7 +89,7 @@ pub fn run(a: Args) -> Result<()> {
     anyhow::ensure!(a.batch > 0 && a.repeats > 0, "--batch and --repeats must be at least 1");
     let counts = params::parameter_counts(&cfg)?;
     let peak = matmul_peak(1024)?;
-    let dev = Device::Cpu;
+    let dev = a.device.open()?;
     let varmap = VarMap::new();
     let train_net = TssrNet::new(&cfg, VarBuilder::from_varmap(&varmap, DType::F32, &dev))?;
     // The inference copy: plain tensors, so no autograd graph is kept alive.
@@ -98,7 +101,7 @@ pub fn run(a: Args) -> Result<()> {
 
     let mut runs = Vec::new();
     for &n in &a.faces {
-        let batch = make_batch(&cfg, n, a.batch)?;
+        let batch = make_batch(&cfg, n, a.batch, &dev)?;
         let s = batch.s;
         forward_passes(&infer_net, &batch)?;
         let fwd = median_s(a.repeats, || forward_passes(&infer_net, &batch).expect("forward"));

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use candle_core::DType;
 use tssr_model::checkpoint::export_weights;
 use tssr_model::diffusion::optim::AdamW;
 
@@ -13,10 +14,25 @@ pub struct Args {
     /// Inference checkpoint to write.
     #[arg(long)]
     out: PathBuf,
+    /// Store the weights as f32, f16 or bf16 (half the size; loading widens them to f32).
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    precision: Precision,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    F32,
+    F16,
+    Bf16,
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let bytes = export_weights(&a.checkpoint, &a.out, &[AdamW::PREFIX])?;
+    let dtype = match a.precision {
+        Precision::F32 => DType::F32,
+        Precision::F16 => DType::F16,
+        Precision::Bf16 => DType::BF16,
+    };
+    let bytes = export_weights(&a.checkpoint, &a.out, &[AdamW::PREFIX], dtype)?;
     eprintln!("{} → {} ({:.1} MB, weights only)", a.checkpoint.display(), a.out.display(), bytes as f64 / 1e6);
     Ok(())
 }

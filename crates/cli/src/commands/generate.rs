@@ -104,11 +104,13 @@ pub fn run(a: Args) -> Result<()> {
 
     let bar = super::progress_bar(opts.steps as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
     let mut steps: Vec<Vec<u32>> = Vec::new();
+    let mut ran = 0;
     let keep_steps = a.save_steps.is_some();
     let start = Instant::now();
     let generation = model.generate(&cond, faces, &opts, a.sampler.weld, |r| {
         bar.set_position(r.step as u64 + 1);
         bar.set_message(format!("{} re-masked", r.masked));
+        ran += 1;
         if keep_steps {
             steps.push(r.tokens.to_vec());
         }
@@ -142,8 +144,8 @@ pub fn run(a: Args) -> Result<()> {
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
-        faces.get(),
-        opts.steps,
+        generation.tokens.num_faces(),
+        ran,
         out.num_faces(),
         a.sampler.weld,
         out.num_vertices(),

@@ -12,7 +12,6 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use candle_core::Device;
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::render::{line_chart, Series};
 use tssr_mesh::shapes::{Family, Yaw};
@@ -51,8 +50,24 @@ pub struct Args {
     /// Print a plain log line every this many steps when stderr is not a terminal.
     #[arg(long, default_value_t = 25)]
     log_every: u64,
+    /// Stop (with a checkpoint) after this many minutes of training in this invocation, even
+    /// before --steps; `--resume` continues.
+    #[arg(long)]
+    minutes: Option<f64>,
+    #[command(flatten)]
+    device: crate::model_args::DeviceArg,
     #[command(flatten)]
     settings: SettingsArgs,
+}
+
+/// Which network to train.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ModelKind {
+    /// The TSSR denoiser of --config.
+    #[default]
+    Tssr,
+    /// The autoregressive baseline, sized to --config's parameter count (within 10 %).
+    Ar,
 }
 
 /// The settings of a new run. With `--resume` they come from the checkpoint, so none may be given.
@@ -61,6 +76,9 @@ struct SettingsArgs {
     /// Model config: a preset name (tiny, small, paper) or a JSON/TOML file. Default: tiny.
     #[arg(long)]
     config: Option<String>,
+    /// The network: tssr, or ar (the autoregressive baseline matched to --config). Default: tssr.
+    #[arg(long, value_enum)]
+    model: Option<ModelKind>,
     /// Data: `procedural`, one or more folders of meshes (comma-separated), or both.
     #[arg(long)]
     data: Option<String>,
@@ -124,6 +142,7 @@ impl SettingsArgs {
     fn any_given(&self) -> bool {
         let s = self;
         s.config.is_some()
+            || s.model.is_some()
             || s.data.is_some()
             || s.seed.is_some()
             || s.batch.is_some()
@@ -147,6 +166,10 @@ impl SettingsArgs {
 
     fn build(&self) -> Result<(tssr_model::Config, TrainSettings)> {
         let config = resolve_config(self.config.as_deref().unwrap_or("tiny"))?;
+        let config = match self.model.unwrap_or_default() {
+            ModelKind::Tssr => config,
+            ModelKind::Ar => tssr_model::ar::matched_config(&config)?,
+        };
         let d = TrainSettings::default();
         let mut data = DataOptions {
             sources: Source::parse_list(self.data.as_deref().unwrap_or("procedural"))?,
@@ -324,7 +347,12 @@ fn plot(log: &[LogLine], path: &Path) -> Result<()> {
 pub fn run(a: Args) -> Result<()> {
     super::create_dir(&a.out)?;
     let ckpt = a.out.join("checkpoint.safetensors");
-    let device = Device::Cpu;
+    if let Some(m) = a.minutes {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("--minutes {m}: expected a positive number");
+        }
+    }
+    let device = a.device.open()?;
     let mut trainer = if a.resume {
         if a.settings.any_given() {
             bail!(
@@ -409,7 +437,9 @@ pub fn run(a: Args) -> Result<()> {
         plot(log, &a.out.join("loss.png"))
     };
     let mut tok_rate = 0.0;
-    while trainer.step_count() < a.steps && !stop.load(Ordering::Relaxed) {
+    let budget = a.minutes.map(|m| m * 60.0);
+    let out_of_time = || budget.is_some_and(|b| session.elapsed().as_secs_f64() >= b);
+    while trainer.step_count() < a.steps && !stop.load(Ordering::Relaxed) && !out_of_time() {
         let face_limit = trainer.face_limit();
         let t0 = Instant::now();
         let l = trainer.step()?;
@@ -466,7 +496,13 @@ pub fn run(a: Args) -> Result<()> {
     }
     save(&trainer, &log)?;
     bar.finish_and_clear();
-    let why = if stop.load(Ordering::Relaxed) { "interrupted" } else { "done" };
+    let why = if stop.load(Ordering::Relaxed) {
+        "interrupted"
+    } else if trainer.step_count() < a.steps {
+        "out of --minutes"
+    } else {
+        "done"
+    };
     eprintln!(
         "{why} at step {} ({:.0} s this session); checkpoint {} — continue with: tssr train --out {} --resume --steps N",
         trainer.step_count(),

@@ -9,6 +9,7 @@ use tssr_mesh::tokenizer::{FaceCount, TokenSeq, Vocab};
 use tssr_mesh::PointCloud;
 
 use super::noise::kappa;
+use crate::config::Config;
 use crate::encoder::Task;
 use crate::error::{ModelError, Result};
 use crate::network::{LevelInputs, TssrNet};
@@ -43,6 +44,11 @@ pub struct SamplerOptions {
     /// degenerate (a repeated vertex) or repeats an earlier face: they cannot survive decoding, and
     /// re-masking them gives those positions another draw. An addition to Algorithm 2 (off = exact).
     pub remask_invalid: bool,
+    /// Hybrid: stop after a step that re-masks nothing (the refiner and φ accept every token), before
+    /// T steps. Off = exactly T steps, as Algorithm 2.
+    pub early_stop: bool,
+    /// The AR baseline only: sample among the k most likely classes (0: all).
+    pub top_k: usize,
     pub seed: u64,
 }
 
@@ -51,7 +57,16 @@ impl Default for SamplerOptions {
         // Tuned on 32 held-out validation shapes with the built-in model (weights/README.md):
         // T = 5 beat T = 3, 10 and 20; τ = 1 beat 0.7 and greedy; re-masking invalid faces beat
         // exact Algorithm 2; hybrid beat mask-only.
-        SamplerOptions { method: Method::Hybrid, steps: 5, sigma: 0.5, temperature: 1.0, remask_invalid: true, seed: 0 }
+        SamplerOptions {
+            method: Method::Hybrid,
+            steps: 5,
+            sigma: 0.5,
+            temperature: 1.0,
+            remask_invalid: true,
+            early_stop: true,
+            top_k: 0,
+            seed: 0,
+        }
     }
 }
 
@@ -69,8 +84,8 @@ pub struct StepReport<'a> {
 
 /// The network's point-cloud input `[1, P, 6]` for `cloud` (in the unit frame), which must have
 /// exactly the config's point count ([`PointCloud`] holds only finite values).
-pub fn cloud_tensor(net: &TssrNet, cloud: &PointCloud, device: &Device) -> Result<Tensor> {
-    let p = net.config().points;
+pub fn cloud_tensor(cfg: &Config, cloud: &PointCloud, device: &Device) -> Result<Tensor> {
+    let p = cfg.points;
     if cloud.len() != p {
         return Err(ModelError::Input(format!("the model takes {p} points, got {}", cloud.len())));
     }
@@ -122,7 +137,11 @@ fn prob_of(row: &[f32], c: u32) -> f32 {
     (row[c as usize] - m).exp() / z
 }
 
-/// Generate `faces` faces for `cloud`: exactly 9N coordinate tokens after exactly `opts.steps` steps.
+/// Generate `faces` faces for `cloud`: exactly 9N coordinate tokens after `opts.steps` steps (fewer
+/// with `early_stop` when a step re-masks nothing).
+///
+/// Work shared by all steps is done once: the point latents (the encoder runs once per mesh), the
+/// rotary tables and level masks; the sculptor pass is skipped when nothing is masked.
 pub fn sample(
     net: &TssrNet,
     cloud: &PointCloud,
@@ -144,11 +163,11 @@ pub fn sample(
     if !(opts.sigma.is_finite() && opts.temperature.is_finite() && opts.temperature >= 0.0) {
         return Err(ModelError::Input(format!("bad sampler settings: σ {} τ {}", opts.sigma, opts.temperature)));
     }
-    let device = Device::Cpu;
+    let device = net.device().clone();
     let vocab = Vocab::new(cfg.bins)?;
     let v = cfg.bins as usize;
     let s = faces.tokens();
-    let points = cloud_tensor(net, cloud, &device)?;
+    let points = cloud_tensor(cfg, cloud, &device)?;
     let latents = net.context.encoder.forward(&points)?;
     let levels = LevelInputs::new(cfg, s, None, &device)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
@@ -209,6 +228,9 @@ pub fn sample(
                 for &(_, i) in &unsure {
                     x[i] = mask;
                 }
+                if opts.early_stop && unsure.is_empty() {
+                    break;
+                }
             }
             Method::MaskOnly => {
                 let (lm, _) = logits_of(&x, t, Task::Sculptor, false)?;
@@ -264,7 +286,16 @@ mod tests {
         let vocab = Vocab::new(net.config().bins).unwrap();
         for method in [Method::Hybrid, Method::MaskOnly] {
             for (sigma, temperature) in [(0.0, 0.0), (0.9, 0.0), (1.1, 1.0)] {
-                let opts = SamplerOptions { method, steps: 4, sigma, temperature, remask_invalid: false, seed: 2 };
+                let opts = SamplerOptions {
+                    method,
+                    steps: 4,
+                    sigma,
+                    temperature,
+                    remask_invalid: false,
+                    early_stop: false,
+                    top_k: 0,
+                    seed: 2,
+                };
                 let mut seen = Vec::new();
                 let out =
                     sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |r| seen.push((r.step, r.masked))).unwrap();
@@ -287,6 +318,22 @@ mod tests {
     }
 
     #[test]
+    fn early_stop_ends_after_a_step_that_remasks_nothing() {
+        let (net, cloud) = setup();
+        // σ = 0 and no invalid-face re-masking: step 0 re-masks nothing, so the sampler stops there.
+        let opts = SamplerOptions { sigma: 0.0, remask_invalid: false, early_stop: true, ..Default::default() };
+        let mut seen = Vec::new();
+        let out = sample(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
+        assert_eq!(seen, [0]);
+        assert_eq!(out.len(), 36);
+        // σ > 1 re-masks at every step but the last (the cap is 0 there): all T steps run.
+        let opts = SamplerOptions { sigma: 1.1, ..opts };
+        let mut seen = Vec::new();
+        sample(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
+        assert_eq!(seen.len(), opts.steps);
+    }
+
+    #[test]
     fn invalid_faces_are_degenerate_or_repeated() {
         let a = [1, 2, 3, 4, 5, 6, 7, 8, 9];
         let rotated = [4, 5, 6, 7, 8, 9, 1, 2, 3]; // same vertex set
@@ -299,8 +346,14 @@ mod tests {
     #[test]
     fn remasking_invalid_faces_respects_the_cap_and_the_step_count() {
         let (net, cloud) = setup();
-        let opts =
-            SamplerOptions { steps: 5, sigma: 0.0, temperature: 1.0, remask_invalid: true, ..Default::default() };
+        let opts = SamplerOptions {
+            steps: 5,
+            sigma: 0.0,
+            temperature: 1.0,
+            remask_invalid: true,
+            early_stop: false,
+            ..Default::default()
+        };
         let mut seen = Vec::new();
         let out = sample(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |r| seen.push(r.masked)).unwrap();
         assert_eq!(out.len(), 54);

@@ -175,21 +175,9 @@ mod tests {
     use candle_core::DType;
     use candle_nn::{VarBuilder, VarMap};
     use rand::SeedableRng;
-    use tssr_mesh::pointcloud::sample_surface;
-    use tssr_mesh::shapes::{generate, ShapeOptions};
-    use tssr_mesh::tokenizer::{tokenize, TokenizerOptions, UpAxis, Vocab};
 
     fn batch(cfg: &Config) -> Batch {
-        let vocab = Vocab::new(cfg.bins).unwrap();
-        let opts = ShapeOptions { max_faces: 40, ..Default::default() };
-        let shapes: Vec<_> = (0..2).map(|s| generate(s, &opts).mesh).collect();
-        let toks: Vec<_> = shapes
-            .iter()
-            .map(|m| tokenize(m, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true }).unwrap().tokens)
-            .collect();
-        let clouds: Vec<_> = shapes.iter().map(|m| sample_surface(m, cfg.points, 0).unwrap()).collect();
-        let items: Vec<_> = toks.iter().zip(&clouds).collect();
-        Batch::new(&items, vocab, &Device::Cpu).unwrap()
+        crate::test_util::shape_batch(cfg, 0, 40)
     }
 
     /// One step changes the weights and lowers the loss of the same noised batch.
