@@ -68,16 +68,17 @@ fi
 
 # 2. The device against the CPU.
 say "checking $device against the CPU"
-"$bin" bench device --device "$device" --config "$config" --faces 100 --batch 8 --steps 3 > "$out/device-check.json" \
+"$bin" bench device --device "$device" --config "$config" --faces 100 --batch 8 --steps 3 > "$work/device-check.json" \
   || fail "tssr bench device failed (see above)"
+cp "$work/device-check.json" "$out/"
 
 # 3. Training for MINUTES.
 say "training $(basename "$config" .toml) for $minutes minutes on $device"
 "$bin" train --device "$device" --out "$work/run" --config "$config" --data procedural --seed "${SEED:-1}" \
   --batch "${BATCH:-16}" --max-faces "${MAX_FACES:-100}" --curriculum 40:2000 --lr "${LR:-5e-4}" --warmup 300 \
   --steps 100000000 --minutes "$minutes" --checkpoint-every 200 --snapshot-every 0 --val-every 250 --log-every 50 \
-  2> "$out/train.log" || { tail -5 "$out/train.log" >&2; fail "training failed (see train.log)"; }
-cp "$work/run/log.jsonl" "$work/run/loss.png" "$out/"
+  2> "$work/train.log" || { cp "$work/train.log" "$out/"; tail -5 "$work/train.log" >&2; fail "training failed (see train.log)"; }
+cp "$work/train.log" "$work/run/log.jsonl" "$work/run/loss.png" "$out/"
 
 # 4. Export and evaluate.
 "$bin" export "$work/run/checkpoint.safetensors" --out "$out/model.safetensors" --precision f16 \
