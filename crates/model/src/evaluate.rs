@@ -17,6 +17,7 @@ use crate::data::{derive, scan_folder, test_seed, validation_seed, FolderScan, S
 use crate::diffusion::SamplerOptions;
 use crate::error::{ModelError, Result};
 use crate::generate::{Condition, Generation, Model};
+use crate::trainer::TrainSettings;
 
 /// How many faces to ask for (method.md §5; paper Table 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -70,6 +71,22 @@ pub enum HeldOut {
     Test { first: u64 },
     /// Validation shapes [`validation_seed`]`(0..)`: sampler tuning.
     Validation,
+}
+
+/// The shape distribution (families, face range, yaw) and the settings the checkpoint was trained
+/// with, or the config's face limit and the generator's defaults for a checkpoint that does not say.
+pub fn trained_distribution(model: &Model) -> (ShapeOptions, Option<TrainSettings>) {
+    let settings = TrainSettings::of_checkpoint(model.metadata());
+    let shapes = match &settings {
+        Some(s) => ShapeOptions {
+            families: s.data.families.clone(),
+            max_faces: s.data.max_faces.min(model.config().max_faces),
+            min_faces: s.data.min_faces,
+            yaw: s.data.augmentation.yaw,
+        },
+        None => ShapeOptions { max_faces: model.config().max_faces, ..Default::default() },
+    };
+    (shapes, settings)
 }
 
 /// `n` held-out procedural shapes drawn like training shapes (`shapes` is the run's shape

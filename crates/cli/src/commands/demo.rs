@@ -8,9 +8,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
-use tssr_model::evaluate::{procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::evaluate::{procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
 
-use crate::commands::eval::trained_distribution;
 use crate::model_args::{CheckpointArg, SamplerArgs};
 use crate::report::Report;
 

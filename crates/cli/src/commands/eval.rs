@@ -7,7 +7,9 @@ use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
-use tssr_model::evaluate::{folder_cases, procedural_cases, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::evaluate::{
+    folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut,
+};
 use tssr_model::generate::Model;
 use tssr_model::trainer::TrainSettings;
 
@@ -70,21 +72,6 @@ pub struct Args {
 pub enum SplitArg {
     HeldOut,
     All,
-}
-
-/// The shape distribution and face limit the checkpoint was trained on (or the config's defaults).
-pub fn trained_distribution(model: &Model) -> (ShapeOptions, Option<TrainSettings>) {
-    let settings = TrainSettings::of_checkpoint(model.metadata());
-    let shapes = match &settings {
-        Some(s) => ShapeOptions {
-            families: s.data.families.clone(),
-            max_faces: s.data.max_faces.min(model.config().max_faces),
-            min_faces: s.data.min_faces,
-            yaw: s.data.augmentation.yaw,
-        },
-        None => ShapeOptions { max_faces: model.config().max_faces, ..Default::default() },
-    };
-    (shapes, settings)
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -10,6 +10,7 @@ use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
 use tssr_mesh::{Mesh, PointCloud};
+use tssr_model::arch::Network;
 use tssr_model::generate::Condition;
 
 use crate::input::{MeshInput, Up};
@@ -102,7 +103,12 @@ pub fn run(a: Args) -> Result<()> {
         .condition(a.up, model.config().points, a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
-    let bar = super::progress_bar(opts.steps as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
+    // The AR baseline reports once, when its token-by-token decoding ends.
+    let bar_len = match model.network() {
+        Network::Tssr(_) => opts.steps,
+        Network::Ar(_) => 1,
+    };
+    let bar = super::progress_bar(bar_len as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
     let mut steps: Vec<Vec<u32>> = Vec::new();
     let mut ran = 0;
     let keep_steps = a.save_steps.is_some();
@@ -140,12 +146,13 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} steps ({seconds:.1} s), {} after welding within {} bin(s) \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s) \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
         generation.tokens.num_faces(),
         ran,
+        if ran == 1 { "" } else { "s" },
         out.num_faces(),
         a.sampler.weld,
         out.num_vertices(),
