@@ -10,6 +10,8 @@ use tssr_model::generate::Model;
 
 /// The built-in model (committed under `weights/`, see `weights/README.md`).
 pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");
+/// The built-in model's config (the default of the benchmarks that build random-weight networks).
+pub const BUILTIN_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/tiny-v64.toml");
 
 /// Where the model runs.
 #[derive(clap::Args, Clone, Copy, Debug)]

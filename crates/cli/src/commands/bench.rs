@@ -43,17 +43,16 @@ pub fn run(b: Bench) -> Result<()> {
     }
 }
 
-/// Median wall time of `f` over `n` runs, in seconds.
-pub fn median_s(n: usize, mut f: impl FnMut()) -> f64 {
+/// Median wall time of `f` over `n` runs (at least one), in seconds; the first error stops it.
+pub fn median_s(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     let mut t: Vec<f64> = (0..n.max(1))
         .map(|_| {
             let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
+            f().map(|()| s.elapsed().as_secs_f64())
         })
-        .collect();
+        .collect::<Result<_>>()?;
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    Ok(t[t.len() / 2])
 }
 
 /// A UV sphere with `rings × segs` quads (≈ 2·rings·segs faces), radially perturbed by `bump`.
@@ -99,19 +98,23 @@ fn mesh(a: MeshArgs) -> Result<()> {
     let faces = sphere.num_faces();
     let topts = TokenizerOptions { vocab: Vocab::new(1024)?, up: UpAxis::Z, normalize: true };
     let t_tok = median_s(n, || {
-        black_box(tokenize(&sphere, &topts).expect("tokenize"));
-    });
+        black_box(tokenize(&sphere, &topts)?);
+        Ok(())
+    })?;
     let n_pts = 1_000_000;
     let t_sample = median_s(n, || {
-        black_box(sample_surface(&sphere, n_pts, 0).expect("sample"));
-    });
+        black_box(sample_surface(&sphere, n_pts, 0)?);
+        Ok(())
+    })?;
     let dense = sample_surface(&sphere, 16_384, 0)?;
     let t_fps = median_s(n, || {
         black_box(farthest_point_sample(&dense, 4096, 0));
-    });
+        Ok(())
+    })?;
     let t_metrics = median_s(n, || {
-        black_box(compute(&other, &sphere, &MetricOptions::default()).expect("metrics"));
-    });
+        black_box(compute(&other, &sphere, &MetricOptions::default())?);
+        Ok(())
+    })?;
 
     // Reading and tokenizing a folder of real meshes.
     let mut folder = serde_json::Value::Null;

@@ -3,28 +3,23 @@
 //! first thing `scripts/gpu-train.sh` runs on a GPU machine; with `--device cpu` it compares the
 //! CPU with itself (the command's own check on a machine without a GPU).
 
-use std::time::Instant;
-
 use anyhow::{ensure, Result};
 use candle_core::{Device, Tensor, D};
 use rand::SeedableRng;
 use tssr_model::attention::{plain_attention, AttnSpec, Window};
 use tssr_model::diffusion::optim::{AdamW, AdamWConfig};
 use tssr_model::diffusion::{train_step, Batch, TrainOptions};
-use tssr_model::encoder::Task;
 use tssr_model::init::seeded_network;
-use tssr_model::network::{LevelInputs, TssrNet};
 
-use super::bench_model::make_batch;
+use super::bench::median_s;
+use super::bench_model::{make_batch, StepInputs};
 use super::info::resolve_config;
-use crate::model_args::DeviceArg;
-
-const DEFAULT_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/tiny-v64.toml");
+use crate::model_args::{DeviceArg, BUILTIN_CONFIG};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// A preset or config file. Default: the built-in model's.
-    #[arg(long, default_value = DEFAULT_CONFIG)]
+    #[arg(long, default_value = BUILTIN_CONFIG)]
     config: String,
     /// Faces per item of the forward pass and the timed train steps.
     #[arg(long, default_value_t = 100)]
@@ -47,17 +42,6 @@ fn diff(a: &Tensor, b: &Tensor) -> Result<(f64, f64)> {
     Ok((d as f64, m as f64))
 }
 
-/// The sculptor's logits for `batch` (half of the tokens masked) at t = ½.
-fn sculptor_logits(net: &TssrNet, batch: &Batch, device: &Device) -> Result<Tensor> {
-    let (b, s) = (batch.b, batch.s);
-    let mask = net.config().bins;
-    let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
-    let levels = LevelInputs::new(net.config(), s, batch.valid_mask(device)?.as_ref(), device)?;
-    let lat = net.context.encoder.forward(&batch.points)?;
-    let ctx = net.context_tokens(&lat, &Tensor::full(0.5f32, b, device)?, Task::Sculptor)?;
-    Ok(net.forward(&Tensor::from_vec(x, (b, s), device)?, &levels, &ctx, false)?.logits)
-}
-
 /// Median seconds of a train step on `device` (seeded weights, one warm-up step).
 fn train_step_s(cfg: &tssr_model::Config, batch: &Batch, steps: usize, device: &Device) -> Result<f64> {
     let (vm, net) = seeded_network(cfg, 1, device)?;
@@ -65,15 +49,11 @@ fn train_step_s(cfg: &tssr_model::Config, batch: &Batch, steps: usize, device: &
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let opts = TrainOptions::default();
     train_step(&net, batch, &mut opt, &opts, &mut rng)?;
-    let mut t: Vec<f64> = (0..steps)
-        .map(|_| {
-            let s = Instant::now();
-            // The step reads its losses back to the host, which waits for the device.
-            train_step(&net, batch, &mut opt, &opts, &mut rng).map(|_| s.elapsed().as_secs_f64())
-        })
-        .collect::<tssr_model::Result<_>>()?;
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
+    // The step reads its losses back to the host, which waits for the device.
+    median_s(steps, || {
+        train_step(&net, batch, &mut opt, &opts, &mut rng)?;
+        Ok(())
+    })
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -118,8 +98,10 @@ pub fn run(a: Args) -> Result<()> {
     let batch_dev = make_batch(&cfg, a.faces, a.batch, &device)?;
     let (_, net_cpu) = seeded_network(&cfg, 1, &cpu)?;
     let (_, net_dev) = seeded_network(&cfg, 1, &device)?;
-    let (fwd_diff, fwd_max) =
-        diff(&sculptor_logits(&net_cpu, &batch_cpu, &cpu)?, &sculptor_logits(&net_dev, &batch_dev, &device)?)?;
+    let (fwd_diff, fwd_max) = diff(
+        &StepInputs::new(&net_cpu, &batch_cpu)?.sculptor(&net_cpu)?,
+        &StepInputs::new(&net_dev, &batch_dev)?.sculptor(&net_dev)?,
+    )?;
 
     // Train-step times.
     let cpu_s = train_step_s(&cfg, &batch_cpu, a.steps, &cpu)?;

@@ -3,8 +3,6 @@
 //! weights are seeded random: this measures cost, not quality (quality at the same T is
 //! `tssr eval`'s job; docs/results.md has both).
 
-use std::time::Instant;
-
 use anyhow::{ensure, Result};
 use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::FaceCount;
@@ -16,17 +14,15 @@ use tssr_model::init::seeded;
 use tssr_model::network::TssrNet;
 use tssr_model::params::parameter_counts;
 
+use super::bench::median_s;
 use super::info::resolve_config;
-use crate::model_args::DeviceArg;
-
-/// The TSSR config the built-in model uses.
-const DEFAULT_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/tiny-v64.toml");
+use crate::model_args::{DeviceArg, BUILTIN_CONFIG};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// The TSSR config (a preset or a file); the AR baseline is sized to its parameter count.
     /// Default: the built-in model's (configs/tiny-v64.toml).
-    #[arg(long, default_value = DEFAULT_CONFIG)]
+    #[arg(long, default_value = BUILTIN_CONFIG)]
     config: String,
     /// Face counts (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "100,500,2000")]
@@ -45,11 +41,6 @@ pub struct Args {
     /// Print only the JSON list.
     #[arg(long)]
     json: bool,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -80,16 +71,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut rows = Vec::new();
     for &n in &a.faces {
         let faces = FaceCount::new(n)?;
-        let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
-            let mut t = Vec::new();
-            for _ in 0..a.repeats {
-                let s = Instant::now();
-                f()?;
-                t.push(s.elapsed().as_secs_f64());
-            }
-            Ok(median(t))
-        };
-        let tssr_s = time(&mut || {
+        let tssr_s = median_s(a.repeats, || {
             sample(&tssr, &cloud, faces, &opts, |_| {})?;
             Ok(())
         })?;
@@ -98,7 +80,7 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             // Exactly N faces ([EOS] masked until then), so both write the same number of tokens.
             let ar_opts = ArOptions { max_faces: n, min_faces: n, temperature: 1.0, top_k: 0, seed: 0 };
-            Some(time(&mut || {
+            Some(median_s(a.repeats, || {
                 ar_generate(&ar, &points, &ar_opts, |_| {})?;
                 Ok(())
             })?)

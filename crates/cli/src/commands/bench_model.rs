@@ -46,8 +46,9 @@ fn matmul_peak(n: usize) -> Result<f64> {
     let b = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
     let _ = a.matmul(&b)?;
     let t = median_s(5, || {
-        std::hint::black_box(a.matmul(&b).expect("matmul"));
-    });
+        std::hint::black_box(a.matmul(&b)?);
+        Ok(())
+    })?;
     Ok(2.0 * (n as f64).powi(3) / t / 1e9)
 }
 
@@ -64,21 +65,42 @@ pub(super) fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize, d
     Ok(Batch::new(&items, vocab, device)?)
 }
 
+/// A sampling step's shared inputs for `batch` at t = ½: every other token masked, the level inputs
+/// and the point latents (computed once, used by the sculptor and the refiner pass).
+pub(super) struct StepInputs {
+    t: Tensor,
+    masked: Tensor,
+    levels: LevelInputs,
+    latents: Tensor,
+}
+
+impl StepInputs {
+    pub(super) fn new(net: &TssrNet, batch: &Batch) -> Result<StepInputs> {
+        let dev = net.device().clone();
+        let (b, s) = (batch.b, batch.s);
+        let mask = net.config().bins;
+        let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
+        Ok(StepInputs {
+            t: Tensor::full(0.5f32, b, &dev)?,
+            masked: Tensor::from_vec(x, (b, s), &dev)?,
+            levels: LevelInputs::new(net.config(), s, batch.valid_mask(&dev)?.as_ref(), &dev)?,
+            latents: net.context.encoder.forward(&batch.points)?,
+        })
+    }
+
+    /// The sculptor's logits `[B, S, V]` on the masked tokens.
+    pub(super) fn sculptor(&self, net: &TssrNet) -> Result<Tensor> {
+        let ctx = net.context_tokens(&self.latents, &self.t, Task::Sculptor)?;
+        Ok(net.forward(&self.masked, &self.levels, &ctx, false)?.logits)
+    }
+}
+
 /// The sampler's work per step, without gradients: encoder, sculptor, argmax fill, refiner with φ.
 fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
-    let dev = net.device().clone();
-    let (b, s) = (batch.b, batch.s);
-    let mask = net.config().bins;
-    let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
-    let t = Tensor::full(0.5f32, b, &dev)?;
-    let levels = LevelInputs::new(net.config(), s, batch.valid_mask(&dev)?.as_ref(), &dev)?;
-    let lat = net.context.encoder.forward(&batch.points)?;
-    let ctx = net.context_tokens(&lat, &t, Task::Sculptor)?;
-    let xm = Tensor::from_vec(x, (b, s), &dev)?;
-    let l_m = net.forward(&xm, &levels, &ctx, false)?.logits;
-    let y = l_m.argmax(2)?;
-    let ctx = net.context_tokens(&lat, &t, Task::Refiner)?;
-    let o = net.forward(&y, &levels, &ctx, true)?;
+    let inputs = StepInputs::new(net, batch)?;
+    let y = inputs.sculptor(net)?.argmax(2)?;
+    let ctx = net.context_tokens(&inputs.latents, &inputs.t, Task::Refiner)?;
+    let o = net.forward(&y, &inputs.levels, &ctx, true)?;
     // Read back: on a GPU this waits for the kernels.
     std::hint::black_box(o.logits.argmax(2)?.to_device(&Device::Cpu)?);
     Ok(())
@@ -104,7 +126,7 @@ pub fn run(a: Args) -> Result<()> {
         let batch = make_batch(&cfg, n, a.batch, &dev)?;
         let s = batch.s;
         forward_passes(&infer_net, &batch)?;
-        let fwd = median_s(a.repeats, || forward_passes(&infer_net, &batch).expect("forward"));
+        let fwd = median_s(a.repeats, || forward_passes(&infer_net, &batch))?;
         let fwd_flops = flops::sampling_step(&cfg, s, a.batch);
         let mut run = serde_json::json!({
             "faces": n, "batch": a.batch, "tokens": s,
@@ -114,8 +136,9 @@ pub fn run(a: Args) -> Result<()> {
             let opts = TrainOptions::default();
             train_step(&train_net, &batch, &mut opt, &opts, &mut rng)?;
             let step = median_s(a.repeats, || {
-                train_step(&train_net, &batch, &mut opt, &opts, &mut rng).expect("train step");
-            });
+                train_step(&train_net, &batch, &mut opt, &opts, &mut rng)?;
+                Ok(())
+            })?;
             let tf = flops::train_step(&cfg, s, a.batch);
             run["train_step_ms"] = (step * 1e3).into();
             run["train_gflops"] = (tf / step / 1e9).into();
