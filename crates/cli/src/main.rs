@@ -75,6 +75,14 @@ fn main() -> ExitCode {
         // matmul on every call.
         std::env::set_var("RAYON_NUM_THREADS", n.to_string());
     }
+    // candle runs its element-wise ops on a pool of its own whose idle workers spin (25,000 rounds)
+    // before they sleep, on the cores where rayon's workers run the matmuls, our fused kernels and
+    // attention. Measured on 2 cores (tiny-full, 100 faces): a train step 1,050 → 870 ms with this
+    // pool off (element-wise ops on the calling thread), 1,000 ms with the spinning off instead; the
+    // forward pass and generation gain too. `CANDLE_NUM_THREADS` in the environment still overrides.
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        std::env::set_var("CANDLE_NUM_THREADS", "1");
+    }
     let result = match cli.command {
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Tokenize(a) => commands::tokenize::run(a),

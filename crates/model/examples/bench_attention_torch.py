@@ -33,9 +33,10 @@ def main():
     ap.add_argument("lengths", nargs="?", default="1024,4608,18000")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--faces", type=int, default=8)
+    ap.add_argument("--head-dim", type=int, default=64)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    b, h, d = 2, 4, 64
+    b, h, d = 2, 4, args.head_dim
     print(f"torch {torch.__version__}, threads={torch.get_num_threads()}, B={b} H={h} D={d}, best-of ms")
     print(f"{'S':>6} {'window':>9} | {'sdpa fwd':>9} {'sdpa f+b':>9} | {'GF/s f':>7} {'GF/s fb':>7}")
     for s in [int(x) for x in args.lengths.split(",")]:

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
 use tssr_model::diffusion::optim::{AdamW, AdamWConfig};
-use tssr_model::diffusion::{train_step, Batch, TrainOptions};
+use tssr_model::diffusion::{train_step_phased, Batch, StepPhases, TrainOptions};
 use tssr_model::encoder::Task;
 use tssr_model::network::{LevelInputs, TssrNet};
 use tssr_model::{flops, params};
@@ -106,6 +106,19 @@ fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
     Ok(())
 }
 
+/// Per phase, the median over the timed steps, in ms (the phases' medians need not sum to the step's).
+fn median_phases_ms(runs: &[StepPhases]) -> serde_json::Value {
+    let median = |phase: fn(&StepPhases) -> std::time::Duration| {
+        let mut ms: Vec<f64> = runs.iter().map(|p| phase(p).as_secs_f64() * 1e3).collect();
+        ms.sort_by(f64::total_cmp);
+        ms.get(ms.len() / 2).copied().unwrap_or(0.0)
+    };
+    serde_json::json!({
+        "encoder": median(|p| p.encoder), "sculptor": median(|p| p.sculptor), "refiner": median(|p| p.refiner),
+        "backward": median(|p| p.backward), "optimizer": median(|p| p.optimizer),
+    })
+}
+
 pub fn run(a: Args) -> Result<()> {
     let cfg = resolve_config(&a.config)?;
     anyhow::ensure!(a.batch > 0 && a.repeats > 0, "--batch and --repeats must be at least 1");
@@ -134,13 +147,15 @@ pub fn run(a: Args) -> Result<()> {
         });
         if !a.forward_only {
             let opts = TrainOptions::default();
-            train_step(&train_net, &batch, &mut opt, &opts, &mut rng)?;
+            train_step_phased(&train_net, &batch, &mut opt, &opts, &mut rng)?;
+            let mut phases = Vec::new();
             let step = median_s(a.repeats, || {
-                train_step(&train_net, &batch, &mut opt, &opts, &mut rng)?;
+                phases.push(train_step_phased(&train_net, &batch, &mut opt, &opts, &mut rng)?.1);
                 Ok(())
             })?;
             let tf = flops::train_step(&cfg, s, a.batch);
             run["train_step_ms"] = (step * 1e3).into();
+            run["train_phases_ms"] = median_phases_ms(&phases);
             run["train_gflops"] = (tf / step / 1e9).into();
             run["train_peak_ratio"] = (tf / step / 1e9 / peak).into();
         }

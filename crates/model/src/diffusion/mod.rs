@@ -10,4 +10,4 @@ pub mod train_step;
 
 pub use batch::Batch;
 pub use sampler::{sample, Method, SamplerOptions, StepReport};
-pub use train_step::{train_step, StepLosses, TrainOptions};
+pub use train_step::{train_step, train_step_phased, StepLosses, StepPhases, TrainOptions};

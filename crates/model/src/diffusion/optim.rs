@@ -8,6 +8,7 @@ use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 
 use crate::error::{ModelError, Result};
+use crate::ops::adamw::{self, AdamWStep};
 
 /// Optimiser settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -105,7 +106,10 @@ impl AdamW {
         let mut sq = 0.0f64;
         for var in &self.vars {
             if let Some(g) = grads.get(var.as_tensor()) {
-                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+                sq += match adamw::squared_norm(g)? {
+                    Some(s) => s,
+                    None => g.sqr()?.sum_all()?.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?,
+                };
             }
         }
         let norm = sq.sqrt();
@@ -113,18 +117,23 @@ impl AdamW {
         let lr = self.lr();
         self.step += 1;
         let c = self.cfg;
-        let bc1 = 1.0 - c.beta1.powi(self.step as i32);
-        let bc2 = 1.0 - c.beta2.powi(self.step as i32);
+        let constants = AdamWStep {
+            clip,
+            beta1: c.beta1,
+            beta2: c.beta2,
+            bias1: 1.0 - c.beta1.powi(self.step as i32),
+            bias2: 1.0 - c.beta2.powi(self.step as i32),
+            eps: c.eps,
+            lr,
+            weight_decay: c.weight_decay,
+        };
         for ((var, m), v) in self.vars.iter().zip(&self.m).zip(&self.v) {
             let Some(g) = grads.get(var.as_tensor()) else { continue };
-            let g = (g * clip)?;
-            let m_new = ((m.as_tensor() * c.beta1)? + (&g * (1.0 - c.beta1))?)?;
-            let v_new = ((v.as_tensor() * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
-            let update = ((&m_new / bc1)? / ((&v_new / bc2)?.sqrt()? + c.eps)?)?;
-            let theta = ((var.as_tensor() * (1.0 - lr * c.weight_decay))? - (update * lr)?)?;
-            m.set(&m_new)?;
-            v.set(&v_new)?;
-            var.set(&theta)?;
+            if adamw::applies(&[var.as_tensor(), m.as_tensor(), v.as_tensor(), g]) {
+                adamw::update(var.as_tensor(), m.as_tensor(), v.as_tensor(), g, constants)?;
+            } else {
+                update_composite(var, m, v, g, constants)?;
+            }
         }
         Ok(norm)
     }
@@ -158,9 +167,62 @@ impl AdamW {
     }
 }
 
+/// The AdamW update as candle ops, for devices and dtypes the fused kernel does not cover (and as its
+/// test oracle): the same arithmetic as [`adamw::update`], op by op.
+fn update_composite(theta: &Var, m: &Var, v: &Var, g: &Tensor, s: AdamWStep) -> Result<()> {
+    let g = (g * s.clip)?;
+    let m_new = ((m.as_tensor() * s.beta1)? + (&g * (1.0 - s.beta1))?)?;
+    let v_new = ((v.as_tensor() * s.beta2)? + (g.sqr()? * (1.0 - s.beta2))?)?;
+    let update = ((&m_new / s.bias1)? / ((&v_new / s.bias2)?.sqrt()? + s.eps)?)?;
+    let theta_new = ((theta.as_tensor() * (1.0 - s.lr * s.weight_decay))? - (update * s.lr)?)?;
+    m.set(&m_new)?;
+    v.set(&v_new)?;
+    theta.set(&theta_new)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The in-place kernel and the composite of candle ops give the same state, bit for bit, over
+    /// several steps (sizes that do and do not fill the kernel's chunks).
+    #[test]
+    fn fused_update_equals_the_composite() {
+        let dev = candle_core::Device::Cpu;
+        for n in [1usize, 1000, 40_000] {
+            let init = || Tensor::randn(0f32, 1f32, n, &dev).unwrap();
+            let (t0, m0, v0) = (init(), (init() * 0.1).unwrap(), init().sqr().unwrap());
+            let fused: Vec<Var> =
+                [&t0, &m0, &v0].iter().map(|t| Var::from_tensor(&t.copy().unwrap()).unwrap()).collect();
+            let oracle: Vec<Var> =
+                [&t0, &m0, &v0].iter().map(|t| Var::from_tensor(&t.copy().unwrap()).unwrap()).collect();
+            for step in 1..=3 {
+                let g = (Tensor::randn(0f32, 1.0, n, &dev).unwrap() * 3.0).unwrap();
+                let s = AdamWStep {
+                    clip: 0.7,
+                    beta1: 0.9,
+                    beta2: 0.999,
+                    bias1: 1.0 - 0.9f64.powi(step),
+                    bias2: 1.0 - 0.999f64.powi(step),
+                    eps: 1e-8,
+                    lr: 1e-3,
+                    weight_decay: 0.01,
+                };
+                assert!(adamw::applies(&[fused[0].as_tensor(), &g]));
+                adamw::update(fused[0].as_tensor(), fused[1].as_tensor(), fused[2].as_tensor(), &g, s).unwrap();
+                update_composite(&oracle[0], &oracle[1], &oracle[2], &g, s).unwrap();
+                for (a, b) in fused.iter().zip(&oracle) {
+                    let (a, b): (Vec<f32>, Vec<f32>) = (a.to_vec1().unwrap(), b.to_vec1().unwrap());
+                    assert_eq!(a, b, "n = {n}, step {step}");
+                }
+            }
+            let g = init();
+            let want = g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() as f64;
+            let got = adamw::squared_norm(&g).unwrap().unwrap();
+            assert!((got - want).abs() <= 1e-5 * want, "{got} vs {want}");
+        }
+    }
 
     #[test]
     fn warm_up_then_cool_down() {

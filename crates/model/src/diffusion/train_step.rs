@@ -1,5 +1,7 @@
 //! One decoupled training step (method.md §4, Algorithm 1).
 
+use std::time::{Duration, Instant};
+
 use candle_core::{DType, Device, Tensor, D};
 use rand::Rng;
 
@@ -45,6 +47,32 @@ pub struct StepLosses {
     pub tokens: usize,
 }
 
+/// Where one step's wall time went, phase by phase (host time: on the CPU every op has finished when
+/// it returns; on a GPU a phase may end before its kernels do, so only the total is reliable there).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepPhases {
+    /// Noise, level inputs and the point encoder (line 1).
+    pub encoder: Duration,
+    /// The sculptor pass and L_mask (line 2).
+    pub sculptor: Duration,
+    /// Sampling the sculptor, the refiner pass, L_uniform, L_φ and L_connection (lines 3–7).
+    pub refiner: Duration,
+    /// Backpropagation of L.
+    pub backward: Duration,
+    /// Clipping and the AdamW update.
+    pub optimizer: Duration,
+}
+
+/// Successive laps of one clock.
+struct Laps(Instant);
+
+impl Laps {
+    fn lap(&mut self) -> Duration {
+        let now = Instant::now();
+        now - std::mem::replace(&mut self.0, now)
+    }
+}
+
 /// Gumbel-max: a sample of softmax(row) for every flagged row of `logits` `[N, V]`; other rows keep `x`.
 fn sample_masked(logits: &Tensor, x: &[u32], masked: &[bool], rng: &mut impl Rng) -> Result<Vec<u32>> {
     let v = logits.dim(D::Minus1)?;
@@ -81,6 +109,19 @@ pub fn train_step(
     opts: &TrainOptions,
     rng: &mut impl Rng,
 ) -> Result<StepLosses> {
+    Ok(train_step_phased(net, batch, opt, opts, rng)?.0)
+}
+
+/// [`train_step`], also returning where its time went.
+pub fn train_step_phased(
+    net: &TssrNet,
+    batch: &Batch,
+    opt: &mut AdamW,
+    opts: &TrainOptions,
+    rng: &mut impl Rng,
+) -> Result<(StepLosses, StepPhases)> {
+    let mut laps = Laps(Instant::now());
+    let mut phases = StepPhases::default();
     let device: Device = batch.points.device().clone();
     let cfg = net.config();
     let vocab_v = cfg.bins;
@@ -102,6 +143,7 @@ pub fn train_step(
     let latents = net.context.encoder.forward(&batch.points)?; // shared by both passes
     let target: Vec<u32> = batch.x1.iter().zip(&batch.valid).map(|(&x, &v)| if v { x } else { 0 }).collect();
     let target = Tensor::from_vec(target, b * s, &device)?;
+    phases.encoder = laps.lap();
 
     // Line 2: sculptor pass; L_mask over masked positions.
     let ctx = net.context_tokens(&latents, &t, Task::Sculptor)?;
@@ -127,6 +169,7 @@ pub fn train_step(
     if opts.connection_loss {
         connection = Some(connection_loss(&l_m, &batch.groups)?);
     }
+    phases.sculptor = laps.lap();
 
     if opts.refiner {
         // Line 3: fill every masked position with a sample of the sculptor (no gradient).
@@ -162,9 +205,12 @@ pub fn train_step(
         total = (total + (c * opts.lambda_connection)?)?;
     }
     out.total = total.to_scalar::<f32>()? as f64;
+    phases.refiner = laps.lap();
     let grads = total.backward()?;
+    phases.backward = laps.lap();
     out.grad_norm = opt.step(&grads)?;
-    Ok(out)
+    phases.optimizer = laps.lap();
+    Ok((out, phases))
 }
 
 #[cfg(test)]

@@ -1,0 +1,50 @@
+//! candle's f32 matmul at the shapes of the `tiny` network's linear layers (rows = tokens of a batch,
+//! `k` → `n` features): GFLOP/s per shape, forward (`x·Wᵀ`) and the two backward products
+//! (`dy·W`, `dyᵀ·x`), median of 20. `bench_matmul_torch.py` next to this file runs the same shapes.
+//!
+//! ```text
+//! cargo run --release -p tssr-model --example bench_matmul [-- ROWS,ROWS,...]
+//! ```
+
+use std::time::Instant;
+
+use candle_core::{Device, Result, Tensor};
+
+fn median_ms(mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?;
+    let mut t = Vec::new();
+    for _ in 0..20 {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64() * 1e3);
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
+fn main() -> Result<()> {
+    let rows: Vec<usize> = match std::env::args().nth(1) {
+        Some(list) => list.split(',').map(|s| s.parse().expect("rows: R1,R2,...")).collect(),
+        None => vec![200, 600, 1800],
+    };
+    let dev = Device::Cpu;
+    println!("{:>6} {:>5} {:>5} | {:>9} {:>9} {:>9} | GF/s fwd, dx, dW", "rows", "k", "n", "fwd ms", "dx ms", "dW ms");
+    for &m in &rows {
+        for (k, n) in [(128, 128), (128, 512), (512, 128), (128, 128 * 3)] {
+            let x = Tensor::randn(0f32, 1.0, (m, k), &dev)?;
+            let w = Tensor::randn(0f32, 1.0, (n, k), &dev)?;
+            let dy = Tensor::randn(0f32, 1.0, (m, n), &dev)?;
+            let fwd = median_ms(|| x.matmul(&w.t()?).map(|_| ()))?;
+            let dx = median_ms(|| dy.matmul(&w).map(|_| ()))?;
+            let dw = median_ms(|| dy.t()?.matmul(&x).map(|_| ()))?;
+            let gf = |ms: f64| 2.0 * (m * k * n) as f64 / ms / 1e6;
+            println!(
+                "{m:>6} {k:>5} {n:>5} | {fwd:>9.3} {dx:>9.3} {dw:>9.3} | {:>6.1} {:>6.1} {:>6.1}",
+                gf(fwd),
+                gf(dx),
+                gf(dw)
+            );
+        }
+    }
+    Ok(())
+}
