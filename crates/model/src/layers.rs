@@ -60,7 +60,7 @@ impl Module for Linear {
         let rows = x.elem_count() / d_in.max(1);
         let y = x.reshape((rows, d_in))?.matmul(&self.weight.t()?)?; // [rows, d_out]
         let y = match &self.bias {
-            Some(b) => y.broadcast_add(b)?,
+            Some(b) => crate::ops::bias::add_bias(&y, b)?,
             None => y,
         };
         let mut out = dims.to_vec();

@@ -4,11 +4,15 @@
 //! and dtypes, which also serves as its test oracle.
 
 pub mod adamw;
+pub mod bias;
 pub mod rms_norm;
 pub mod rope;
 pub mod swiglu;
 
+use std::mem::MaybeUninit;
+
 use candle_core::{CpuStorage, DType, Device, Layout, Tensor};
+use rayon::prelude::*;
 
 /// Whether the fused CPU kernels apply to `x` (f32, contiguous, on the CPU).
 fn fused_applies(x: &Tensor) -> bool {
@@ -27,4 +31,17 @@ fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a 
         Some((a, b)) => Ok(&data[a..b]),
         None => candle_core::bail!("fused op: input must be contiguous"),
     }
+}
+
+/// A vector of `len` f32 filled in parallel without a zeroing pass first (a kernel's output is
+/// written once, so zeroing it would be a wasted serial pass over its memory): `fill(start, out)`
+/// gets the chunks of `chunk` values in turn, `out` being the values `start..start + out.len()`,
+/// and must write every element of `out`.
+fn uninit_f32(len: usize, chunk: usize, fill: impl Fn(usize, &mut [MaybeUninit<f32>]) + Sync) -> Vec<f32> {
+    let chunk = chunk.max(1);
+    let mut v = Vec::with_capacity(len);
+    v.spare_capacity_mut()[..len].par_chunks_mut(chunk).enumerate().for_each(|(c, out)| fill(c * chunk, out));
+    // SAFETY: `fill` has written all `len` values (its contract); f32 has no drop glue.
+    unsafe { v.set_len(len) };
+    v
 }

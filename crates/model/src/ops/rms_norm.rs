@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, D};
 use rayon::prelude::*;
 
-use super::{contiguous_f32 as slice, fused_applies, rows_per_task};
+use super::{contiguous_f32 as slice, fused_applies, rows_per_task, uninit_f32};
 
 struct RmsNormOp {
     eps: f32,
@@ -24,14 +24,16 @@ impl CustomOp2 for RmsNormOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (x, g) = (slice(s1, l1)?, slice(s2, l2)?);
         let d = g.len();
-        let mut y = vec![0f32; x.len()];
+        if d == 0 || x.len() % d != 0 {
+            candle_core::bail!("rms_norm: {} values are not rows of {d}", x.len());
+        }
         let chunk = rows_per_task(d) * d;
-        y.par_chunks_mut(chunk).zip(x.par_chunks(chunk)).for_each(|(yc, xc)| {
-            for (yr, xr) in yc.chunks_exact_mut(d).zip(xc.chunks_exact(d)) {
+        let y = uninit_f32(x.len(), chunk, |start, yc| {
+            for (yr, xr) in yc.chunks_exact_mut(d).zip(x[start..].chunks_exact(d)) {
                 let ms = xr.iter().map(|v| v * v).sum::<f32>() / d as f32;
                 let r = 1.0 / (ms + self.eps).sqrt();
                 for ((o, &v), &w) in yr.iter_mut().zip(xr).zip(g) {
-                    *o = v * r * w;
+                    o.write(v * r * w);
                 }
             }
         });
@@ -86,20 +88,20 @@ impl candle_core::CustomOp3 for RmsNormBwd {
         let inv_rms = |xr: &[f32]| 1.0 / (xr.iter().map(|v| v * v).sum::<f32>() / d as f32 + self.eps).sqrt();
         match self.wrt {
             Wrt::Input => {
-                let mut dx = vec![0f32; x.len()];
-                dx.par_chunks_mut(chunk).zip(x.par_chunks(chunk).zip(dy.par_chunks(chunk))).for_each(
-                    |(dxc, (xc, dyc))| {
-                        for ((dxr, xr), dyr) in dxc.chunks_exact_mut(d).zip(xc.chunks_exact(d)).zip(dyc.chunks_exact(d))
-                        {
-                            let r = inv_rms(xr);
-                            let dot: f32 = xr.iter().zip(dyr).zip(g).map(|((&xv, &dv), &gv)| xv * dv * gv).sum();
-                            let k = r * r * r * dot / d as f32;
-                            for (((o, &xv), &dv), &gv) in dxr.iter_mut().zip(xr).zip(dyr).zip(g) {
-                                *o = r * gv * dv - xv * k;
-                            }
+                if x.len() != dy.len() {
+                    candle_core::bail!("rms_norm backward: {} inputs, {} gradients", x.len(), dy.len());
+                }
+                let dx = uninit_f32(x.len(), chunk, |start, dxc| {
+                    let rows = dxc.chunks_exact_mut(d).zip(x[start..].chunks_exact(d)).zip(dy[start..].chunks_exact(d));
+                    for ((dxr, xr), dyr) in rows {
+                        let r = inv_rms(xr);
+                        let dot: f32 = xr.iter().zip(dyr).zip(g).map(|((&xv, &dv), &gv)| xv * dv * gv).sum();
+                        let k = r * r * r * dot / d as f32;
+                        for (((o, &xv), &dv), &gv) in dxr.iter_mut().zip(xr).zip(dyr).zip(g) {
+                            o.write(r * gv * dv - xv * k);
                         }
-                    },
-                );
+                    }
+                });
                 Ok((CpuStorage::F32(dx), l1.shape().clone()))
             }
             Wrt::Gain => {

@@ -4,9 +4,8 @@
 use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
-use rayon::prelude::*;
 
-use super::{contiguous_f32, rows_per_task};
+use super::{contiguous_f32, rows_per_task, uninit_f32};
 
 /// Host copies of a `[S, hd]` cos/sin table (each angle repeated in both halves).
 #[derive(Clone, Debug)]
@@ -36,17 +35,20 @@ impl CustomOp1 for RopeOp {
         if dims.len() < 2 || dims[dims.len() - 1] != hd || dims[dims.len() - 2] != len {
             candle_core::bail!("rope: input {dims:?} does not end in [{len}, {hd}]");
         }
+        if hd % 2 != 0 {
+            candle_core::bail!("rope: head dimension {hd} is odd");
+        }
         let sign = if self.inverse { -1.0 } else { 1.0 };
-        let mut y = vec![0f32; x.len()];
         let rows = rows_per_task(hd);
-        y.par_chunks_mut(rows * hd).zip(x.par_chunks(rows * hd)).enumerate().for_each(|(t, (yc, xc))| {
-            for (r, (yr, xr)) in yc.chunks_exact_mut(hd).zip(xc.chunks_exact(hd)).enumerate() {
-                let pos = (t * rows + r) % len;
+        let y = uninit_f32(x.len(), rows * hd, |start, yc| {
+            let row0 = start / hd;
+            for (r, (yr, xr)) in yc.chunks_exact_mut(hd).zip(x[start..].chunks_exact(hd)).enumerate() {
+                let pos = (row0 + r) % len;
                 let (c, s) = (&cos[pos * hd..pos * hd + hd], &sin[pos * hd..pos * hd + hd]);
                 for m in 0..half {
                     let (x1, x2) = (xr[m], xr[m + half]);
-                    yr[m] = x1 * c[m] - sign * x2 * s[m];
-                    yr[m + half] = x2 * c[m + half] + sign * x1 * s[m + half];
+                    yr[m].write(x1 * c[m] - sign * x2 * s[m]);
+                    yr[m + half].write(x2 * c[m + half] + sign * x1 * s[m + half]);
                 }
             }
         });

@@ -2,9 +2,8 @@
 //! dg = dy·u·σ(g)·(1 + g·(1 − σ(g))) and du = dy·g·σ(g).
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
-use rayon::prelude::*;
 
-use super::{contiguous_f32, fused_applies};
+use super::{contiguous_f32, fused_applies, uninit_f32};
 
 const CHUNK: usize = 1 << 15;
 
@@ -31,10 +30,9 @@ impl CustomOp2 for SwiGluOp {
         if g.len() != u.len() {
             candle_core::bail!("swiglu: gate and up differ in size");
         }
-        let mut y = vec![0f32; g.len()];
-        y.par_chunks_mut(CHUNK).zip(g.par_chunks(CHUNK).zip(u.par_chunks(CHUNK))).for_each(|(yc, (gc, uc))| {
-            for ((o, &gv), &uv) in yc.iter_mut().zip(gc).zip(uc) {
-                *o = gv * sigmoid(gv) * uv;
+        let y = uninit_f32(g.len(), CHUNK, |start, yc| {
+            for ((o, &gv), &uv) in yc.iter_mut().zip(&g[start..]).zip(&u[start..]) {
+                o.write(gv * sigmoid(gv) * uv);
             }
         });
         Ok((CpuStorage::F32(y), l1.shape().clone()))
@@ -73,13 +71,14 @@ impl candle_core::CustomOp3 for SwiGluBwd {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (g, u, dy) = (contiguous_f32(s1, l1)?, contiguous_f32(s2, l2)?, contiguous_f32(s3, l3)?);
-        let mut out = vec![0f32; g.len()];
+        if u.len() != g.len() || dy.len() != g.len() {
+            candle_core::bail!("swiglu backward: gate, up and gradient differ in size");
+        }
         let gate = self.wrt_gate;
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, oc)| {
-            let r = c * CHUNK..c * CHUNK + oc.len();
-            for (((o, &gv), &uv), &dv) in oc.iter_mut().zip(&g[r.clone()]).zip(&u[r.clone()]).zip(&dy[r]) {
+        let out = uninit_f32(g.len(), CHUNK, |start, oc| {
+            for (((o, &gv), &uv), &dv) in oc.iter_mut().zip(&g[start..]).zip(&u[start..]).zip(&dy[start..]) {
                 let s = sigmoid(gv);
-                *o = if gate { dv * uv * s * (1.0 + gv * (1.0 - s)) } else { dv * gv * s };
+                o.write(if gate { dv * uv * s * (1.0 + gv * (1.0 - s)) } else { dv * gv * s });
             }
         });
         Ok((CpuStorage::F32(out), l1.shape().clone()))

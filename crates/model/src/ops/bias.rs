@@ -1,0 +1,106 @@
+//! A bias added to every row, fused: y = x + b with db = Σ_rows dy. candle's `broadcast_add`
+//! backward reduces dy over its rows with a strided generic sum on one thread; this one sums row
+//! blocks in parallel.
+
+use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
+use rayon::prelude::*;
+
+use super::{contiguous_f32, fused_applies, rows_per_task, uninit_f32};
+
+struct BiasOp;
+
+impl CustomOp2 for BiasOp {
+    fn name(&self) -> &'static str {
+        "tssr-bias"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (x, b) = (contiguous_f32(s1, l1)?, contiguous_f32(s2, l2)?);
+        let n = b.len();
+        if n == 0 || x.len() % n != 0 {
+            candle_core::bail!("bias: {} values are not rows of {n}", x.len());
+        }
+        let chunk = rows_per_task(n) * n;
+        let y = uninit_f32(x.len(), chunk, |start, out| {
+            for (o, (i, &v)) in out.iter_mut().zip(x[start..].iter().enumerate()) {
+                o.write(v + b[i % n]);
+            }
+        });
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(&self, _x: &Tensor, b: &Tensor, _y: &Tensor, dy: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let dy = dy.contiguous()?;
+        let db = column_sums(&dy, b.dim(0)?)?;
+        Ok((Some(dy), Some(db)))
+    }
+}
+
+/// Σ over rows of `dy` (contiguous f32, rows of `n`) → `[n]`.
+fn column_sums(dy: &Tensor, n: usize) -> candle_core::Result<Tensor> {
+    let sums = {
+        let (storage, layout) = dy.storage_and_layout();
+        let candle_core::Storage::Cpu(cpu) = &*storage else { candle_core::bail!("bias: gradient not on the CPU") };
+        let g = contiguous_f32(cpu, layout)?;
+        g.par_chunks(rows_per_task(n) * n)
+            .map(|block| {
+                let mut acc = vec![0f32; n];
+                for row in block.chunks_exact(n) {
+                    for (a, &v) in acc.iter_mut().zip(row) {
+                        *a += v;
+                    }
+                }
+                acc
+            })
+            .reduce(
+                || vec![0f32; n],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(&b) {
+                        *x += y;
+                    }
+                    a
+                },
+            )
+    };
+    Tensor::from_vec(sums, n, dy.device())
+}
+
+/// x + b over the last dimension: fused on the CPU for contiguous f32, `broadcast_add` elsewhere.
+pub fn add_bias(x: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
+    if fused_applies(x) && fused_applies(b) && b.rank() == 1 && x.dims().last() == Some(&b.dim(0)?) {
+        return x.apply_op2(b, BiasOp);
+    }
+    x.broadcast_add(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    #[test]
+    fn fused_matches_broadcast_add_forward_and_gradients() {
+        let dev = Device::Cpu;
+        // Enough rows for several parallel blocks, and a row count that does not fill the last.
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap()).unwrap();
+        let b = Var::from_tensor(&Tensor::randn(0f32, 1.0, 96, &dev).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap();
+        let run = |fused: bool| {
+            let y = if fused { add_bias(x.as_tensor(), b.as_tensor()) } else { x.broadcast_add(b.as_tensor()) };
+            let y = y.unwrap();
+            let gr = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            [y, gr.get(x.as_tensor()).unwrap().clone(), gr.get(b.as_tensor()).unwrap().clone()]
+        };
+        for (a, b) in run(true).into_iter().zip(run(false)) {
+            assert_eq!(a.dims(), b.dims());
+            let diff = crate::test_util::max_abs_diff(&a, &b);
+            assert!(diff < 1e-3, "{diff}");
+        }
+    }
+}
