@@ -16,12 +16,6 @@ pub struct Side<'a> {
     pub mask: Option<&'a Tensor>,
 }
 
-/// `[B, S, H·hd]` → `[B, H, S, hd]` (contiguous).
-fn split_heads(x: &Tensor, heads: usize) -> Result<Tensor> {
-    let (b, s, d) = x.dims3()?;
-    Ok(x.reshape((b, s, heads, d / heads))?.transpose(1, 2)?.contiguous()?)
-}
-
 /// `[B, H, S, hd]` → `[B, S, H·hd]`.
 fn merge_heads(x: &Tensor) -> Result<Tensor> {
     let (b, h, s, hd) = x.dims4()?;
@@ -72,29 +66,40 @@ impl Attention {
     /// Queries `[B, H, Sq, hd]` of `x`: projected, qk-normed, then rotated as positions
     /// `first..first + Sq` of `rope`.
     pub fn queries(&self, x: &Tensor, rope: Option<&RopeTable>, first: usize) -> Result<Tensor> {
-        let mut q = split_heads(&self.q.forward(x)?, self.heads)?; // [B, H, Sq, hd]
-        if let Some(qn) = &self.q_norm {
-            q = qn.forward(&q)?;
-        }
-        match rope {
-            Some(r) => Ok(r.apply_from(&q, first)?.contiguous()?),
-            None => Ok(q),
-        }
+        self.heads_of(&self.q, self.q_norm.as_ref(), x, rope, first)
     }
 
     /// Keys and values `[B, H, Sk, hd]` of `mem` (keys qk-normed and rotated as positions
     /// `first..first + Sk`): what a KV cache stores.
     pub fn keys_values(&self, mem: &Tensor, rope: Option<&RopeTable>, first: usize) -> Result<(Tensor, Tensor)> {
         // Separate k and v projections (not one split by `narrow`: see `SwiGlu`).
-        let mut k = split_heads(&self.k.forward(mem)?, self.heads)?; // [B, H, Sk, hd]
-        let v = split_heads(&self.v.forward(mem)?, self.heads)?;
-        if let Some(kn) = &self.k_norm {
-            k = kn.forward(&k)?;
+        let k = self.heads_of(&self.k, self.k_norm.as_ref(), mem, rope, first)?;
+        let v = self.heads_of(&self.v, None, mem, None, 0)?;
+        Ok((k, v))
+    }
+
+    /// `x` `[B, S, ·]` projected by `proj` to `[B, S, H, hd]`, normed and rotated per head in that
+    /// layout (the projection's own, so nothing is copied), then viewed as `[B, H, S, hd]` (a
+    /// strided view: the fused kernel reads it as it is, the plain path makes it contiguous).
+    fn heads_of(
+        &self,
+        proj: &Linear,
+        norm: Option<&RmsNorm>,
+        x: &Tensor,
+        rope: Option<&RopeTable>,
+        first: usize,
+    ) -> Result<Tensor> {
+        let (b, s, _) = x.dims3()?;
+        let mut t = proj.forward(x)?;
+        let d = t.dim(2)?;
+        t = t.reshape((b, s, self.heads, d / self.heads))?;
+        if let Some(n) = norm {
+            t = n.forward(&t)?;
         }
         if let Some(r) = rope {
-            k = r.apply_from(&k, first)?.contiguous()?;
+            t = r.apply(&t, first)?;
         }
-        Ok((k, v))
+        Ok(t.transpose(1, 2)?)
     }
 
     /// Attention of prepared queries over prepared keys and values, heads merged and projected:

@@ -69,13 +69,14 @@ pub fn angles(pos: &[i64], chunks: &[usize], theta: f64) -> Vec<f64> {
     out
 }
 
-/// x·cos + rotate_half(x)·sin for tables `[S, hd]` broadcast over `x` `[B, H, S, hd]`.
+/// x·cos + rotate_half(x)·sin for tables `[S, hd]` broadcast over `x` `[B, S, H, hd]`.
 fn rotate(x: &Tensor, cos: &Tensor, sin: &Tensor) -> Result<Tensor> {
     let hd = x.dim(D::Minus1)?;
     let x1 = x.narrow(D::Minus1, 0, hd / 2)?;
     let x2 = x.narrow(D::Minus1, hd / 2, hd / 2)?;
     let rot = Tensor::cat(&[&x2.neg()?, &x1], D::Minus1)?;
-    Ok((x.broadcast_mul(&cos.to_dtype(x.dtype())?)? + rot.broadcast_mul(&sin.to_dtype(x.dtype())?)?)?)
+    let (cos, sin) = (cos.unsqueeze(1)?.to_dtype(x.dtype())?, sin.unsqueeze(1)?.to_dtype(x.dtype())?); // [S, 1, hd]
+    Ok((x.broadcast_mul(&cos)? + rot.broadcast_mul(&sin)?)?)
 }
 
 /// cos and sin tables `[len, hd]` for one level (each angle repeated for both halves).
@@ -107,27 +108,12 @@ impl RopeTable {
         })
     }
 
-    /// Rotate `x` `[B, H, S, hd]`: x·cos + rotate_half(x)·sin, rotate_half(x) = (−x₂, x₁).
-    /// Fused on the CPU for contiguous f32, candle ops elsewhere.
-    pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
-        if matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous() {
-            return Ok(crate::ops::rope::rope(x, &self.host)?);
-        }
-        self.apply_composite(x)
-    }
-
-    /// The composite of candle ops (any device; the oracle of the fused kernel).
-    pub fn apply_composite(&self, x: &Tensor) -> Result<Tensor> {
-        rotate(x, &self.cos, &self.sin)
-    }
-
-    /// Rotate `x` `[B, H, S, hd]` as positions `first..first + S` of the table (a decoding step
-    /// with a KV cache rotates one position at a time). The whole table is [`RopeTable::apply`].
-    pub fn apply_from(&self, x: &Tensor, first: usize) -> Result<Tensor> {
-        let s = x.dim(2)?;
-        if first == 0 && s == self.len() {
-            return self.apply(x);
-        }
+    /// Rotate `x` `[B, S, H, hd]` as positions `first..first + S` of the table (a decoding step
+    /// with a KV cache rotates one position at a time): x·cos + rotate_half(x)·sin,
+    /// rotate_half(x) = (−x₂, x₁). Fused on the CPU for contiguous f32, candle ops elsewhere. The
+    /// layout is the projections' own (`[B, S, H·hd]` viewed per head), so no transpose is copied first.
+    pub fn apply(&self, x: &Tensor, first: usize) -> Result<Tensor> {
+        let s = x.dim(1)?;
         if first + s > self.len() {
             return Err(crate::error::ModelError::Input(format!(
                 "rotary positions {first}..{} are past the table's {}",
@@ -135,6 +121,15 @@ impl RopeTable {
                 self.len()
             )));
         }
+        if matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous() {
+            return Ok(crate::ops::rope::rope(x, &self.host, first)?);
+        }
+        self.apply_composite(x, first)
+    }
+
+    /// The composite of candle ops (any device; the oracle of the fused kernel).
+    pub fn apply_composite(&self, x: &Tensor, first: usize) -> Result<Tensor> {
+        let s = x.dim(1)?;
         rotate(x, &self.cos.narrow(0, first, s)?, &self.sin.narrow(0, first, s)?)
     }
 
@@ -212,27 +207,32 @@ mod tests {
         use candle_core::Var;
         let (hd, len) = (20, 27);
         let t = RopeTable::new(RopeKind::MultiLevel, Level::Token, len, hd, 10_000.0, &Device::Cpu).unwrap();
-        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 3, len, hd), &Device::Cpu).unwrap()).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (2, 3, len, hd), &Device::Cpu).unwrap();
-        let run = |fused: bool| {
-            let y = if fused { t.apply(x.as_tensor()) } else { t.apply_composite(x.as_tensor()) }.unwrap();
-            let g = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            (y, g.get(x.as_tensor()).unwrap().clone())
-        };
-        let ((y1, g1), (y2, g2)) = (run(true), run(false));
-        for (a, b) in [(y1, y2), (g1, g2)] {
-            let diff = crate::test_util::max_abs_diff(&a, &b);
-            assert!(diff < 1e-5, "{diff}");
+        // The whole table, and a window of it starting past 0 (a KV-cache step rotates from `pos`).
+        for (first, s) in [(0, len), (5, 11)] {
+            let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, s, 3, hd), &Device::Cpu).unwrap()).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (2, s, 3, hd), &Device::Cpu).unwrap();
+            let run = |fused: bool| {
+                let y = if fused { t.apply(x.as_tensor(), first) } else { t.apply_composite(x.as_tensor(), first) };
+                let y = y.unwrap();
+                let g = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+                (y, g.get(x.as_tensor()).unwrap().clone())
+            };
+            let ((y1, g1), (y2, g2)) = (run(true), run(false));
+            for (a, b) in [(y1, y2), (g1, g2)] {
+                let diff = crate::test_util::max_abs_diff(&a, &b);
+                assert!(diff < 1e-5, "first {first}: {diff}");
+            }
         }
+        assert!(t.apply(&Tensor::zeros((1, 3, 3, hd), DType::F32, &Device::Cpu).unwrap(), len - 2).is_err());
     }
 
     #[test]
     fn table_matches_pure_rotation() {
         let (hd, len) = (12, 18);
         let t = RopeTable::new(RopeKind::MultiLevel, Level::Token, len, hd, 10_000.0, &Device::Cpu).unwrap();
-        let x = Tensor::arange(0f32, (len * hd) as f32, &Device::Cpu).unwrap().reshape((1, 1, len, hd)).unwrap();
+        let x = Tensor::arange(0f32, (len * hd) as f32, &Device::Cpu).unwrap().reshape((1, len, 1, hd)).unwrap();
         let x = (x / 100.0).unwrap();
-        let y: Vec<f32> = t.apply(&x).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let y: Vec<f32> = t.apply(&x, 0).unwrap().flatten_all().unwrap().to_vec1().unwrap();
         let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
         let chunks = layout(RopeKind::MultiLevel, Level::Token, hd);
         for i in 0..len {

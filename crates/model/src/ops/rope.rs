@@ -16,8 +16,17 @@ pub struct HostTable {
     pub hd: usize,
 }
 
+/// The table row of each `hd`-row of `x` `[B, seq, heads, hd]`: position `first + (row / heads) mod seq`.
+#[derive(Clone, Copy, Debug)]
+struct Positions {
+    first: usize,
+    seq: usize,
+    heads: usize,
+}
+
 struct RopeOp {
     table: HostTable,
+    rows: Positions,
     /// Rotate by −θ (the backward pass).
     inverse: bool,
 }
@@ -31,9 +40,13 @@ impl CustomOp1 for RopeOp {
         let x = contiguous_f32(s, l)?;
         let HostTable { cos, sin, len, hd } = &self.table;
         let (len, hd, half) = (*len, *hd, *hd / 2);
+        let Positions { first, seq, heads } = self.rows;
         let dims = l.dims();
-        if dims.len() < 2 || dims[dims.len() - 1] != hd || dims[dims.len() - 2] != len {
-            candle_core::bail!("rope: input {dims:?} does not end in [{len}, {hd}]");
+        if dims.len() != 4 || dims[1] != seq || dims[2] != heads || dims[3] != hd {
+            candle_core::bail!("rope: input {dims:?} is not [B, {seq}, {heads}, {hd}]");
+        }
+        if first + seq > len {
+            candle_core::bail!("rope: positions {first}..{} are past the table's {len}", first + seq);
         }
         if hd % 2 != 0 {
             candle_core::bail!("rope: head dimension {hd} is odd");
@@ -43,7 +56,7 @@ impl CustomOp1 for RopeOp {
         let y = uninit_f32(x.len(), rows * hd, |start, yc| {
             let row0 = start / hd;
             for (r, (yr, xr)) in yc.chunks_exact_mut(hd).zip(x[start..].chunks_exact(hd)).enumerate() {
-                let pos = (row0 + r) % len;
+                let pos = first + ((row0 + r) / heads) % seq;
                 let (c, s) = (&cos[pos * hd..pos * hd + hd], &sin[pos * hd..pos * hd + hd]);
                 for m in 0..half {
                     let (x1, x2) = (xr[m], xr[m + half]);
@@ -57,11 +70,12 @@ impl CustomOp1 for RopeOp {
 
     fn bwd(&self, _x: &Tensor, _res: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
         let dy = dy.contiguous()?;
-        Ok(Some(dy.apply_op1_no_bwd(&RopeOp { table: self.table.clone(), inverse: !self.inverse })?))
+        Ok(Some(dy.apply_op1_no_bwd(&RopeOp { table: self.table.clone(), rows: self.rows, inverse: !self.inverse })?))
     }
 }
 
-/// Rotate `x` `[..., S, hd]` (contiguous f32 on the CPU) by the table.
-pub fn rope(x: &Tensor, table: &HostTable) -> candle_core::Result<Tensor> {
-    x.apply_op1(RopeOp { table: table.clone(), inverse: false })
+/// Rotate `x` `[B, S, H, hd]` (contiguous f32 on the CPU) as table positions `first..first + S`.
+pub fn rope(x: &Tensor, table: &HostTable, first: usize) -> candle_core::Result<Tensor> {
+    let (_, seq, heads, _) = x.dims4()?;
+    x.apply_op1(RopeOp { table: table.clone(), rows: Positions { first, seq, heads }, inverse: false })
 }
