@@ -3,7 +3,7 @@
 at the same sizes (B=2, H=4, D=64, full attention and an 8-face token-level window as a boolean
 band mask), best of >= 3 runs (~1 s) in ms, 2 threads by default.
 
-    python bench_attention_torch.py [S1,S2,...] [--threads 2]
+    python bench_attention_torch.py [S1,S2,...] [--threads 2] [--head-dim 64]
 """
 import argparse
 import time

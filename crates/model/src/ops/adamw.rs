@@ -6,7 +6,7 @@
 use candle_core::{CpuStorage, InplaceOp2, InplaceOp3, Layout, Tensor};
 use rayon::prelude::*;
 
-use super::fused_applies;
+use super::{contiguous_f32 as slice, fused_applies};
 
 const CHUNK: usize = 1 << 14;
 
@@ -47,10 +47,6 @@ pub fn squared_norm(g: &Tensor) -> candle_core::Result<Option<f64>> {
     let candle_core::Storage::Cpu(cpu) = &*storage else { return Ok(None) };
     let values = slice(cpu, layout)?;
     Ok(Some(values.par_chunks(CHUNK).map(|c| c.iter().map(|&x| x as f64 * x as f64).sum::<f64>()).sum()))
-}
-
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    super::contiguous_f32(s, l)
 }
 
 fn slice_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a mut [f32]> {
