@@ -5,7 +5,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{contiguous_f32, fused_applies, rows_per_task, uninit_f32};
+use super::{contiguous_f32, fused_applies, row_chunk, rows_per_task, uninit_f32};
 
 struct BiasOp;
 
@@ -23,10 +23,7 @@ impl CustomOp2 for BiasOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (x, b) = (contiguous_f32(s1, l1)?, contiguous_f32(s2, l2)?);
         let n = b.len();
-        if n == 0 || x.len() % n != 0 {
-            candle_core::bail!("bias: {} values are not rows of {n}", x.len());
-        }
-        let chunk = rows_per_task(n) * n;
+        let chunk = row_chunk("bias", x.len(), n)?;
         let y = uninit_f32(x.len(), chunk, |start, out| {
             for (o, (i, &v)) in out.iter_mut().zip(x[start..].iter().enumerate()) {
                 o.write(v + b[i % n]);

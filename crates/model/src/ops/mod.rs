@@ -19,6 +19,15 @@ fn fused_applies(x: &Tensor) -> bool {
     matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous()
 }
 
+/// Values per parallel task for `len` values in rows of `n` (whole rows, about 32k values), or an
+/// error naming `op` when `len` is not a whole number of rows.
+fn row_chunk(op: &str, len: usize, n: usize) -> candle_core::Result<usize> {
+    if n == 0 || len % n != 0 {
+        candle_core::bail!("{op}: {len} values are not rows of {n}");
+    }
+    Ok(rows_per_task(n) * n)
+}
+
 /// Rows per parallel task for `n` rows of `d` values: about 32k values a task.
 fn rows_per_task(d: usize) -> usize {
     (32_768 / d.max(1)).max(1)

@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, D};
 use rayon::prelude::*;
 
-use super::{contiguous_f32 as slice, fused_applies, rows_per_task, uninit_f32};
+use super::{contiguous_f32 as slice, fused_applies, row_chunk, uninit_f32};
 
 struct RmsNormOp {
     eps: f32,
@@ -24,10 +24,7 @@ impl CustomOp2 for RmsNormOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (x, g) = (slice(s1, l1)?, slice(s2, l2)?);
         let d = g.len();
-        if d == 0 || x.len() % d != 0 {
-            candle_core::bail!("rms_norm: {} values are not rows of {d}", x.len());
-        }
-        let chunk = rows_per_task(d) * d;
+        let chunk = row_chunk("rms_norm", x.len(), d)?;
         let y = uninit_f32(x.len(), chunk, |start, yc| {
             for (yr, xr) in yc.chunks_exact_mut(d).zip(x[start..].chunks_exact(d)) {
                 let ms = xr.iter().map(|v| v * v).sum::<f32>() / d as f32;
@@ -84,7 +81,7 @@ impl candle_core::CustomOp3 for RmsNormBwd {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (x, g, dy) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
         let d = g.len();
-        let chunk = rows_per_task(d) * d;
+        let chunk = row_chunk("rms_norm backward", x.len(), d)?;
         let inv_rms = |xr: &[f32]| 1.0 / (xr.iter().map(|v| v * v).sum::<f32>() / d as f32 + self.eps).sqrt();
         match self.wrt {
             Wrt::Input => {
