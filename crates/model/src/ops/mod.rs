@@ -1,7 +1,7 @@
 //! Fused CPU kernels with their own backward passes, for the element-wise chains that dominate a
 //! candle training step on CPU (each candle op allocates, launches and, in backward, accumulates a
-//! gradient of its own), and the optimiser's update in place. Each op falls back to the equivalent composite of candle ops on other devices
-//! and dtypes, which also serves as its test oracle.
+//! gradient of its own), and the optimiser's update in place. Each op falls back to the equivalent
+//! composite of candle ops on other devices and dtypes, which also serves as its test oracle.
 
 pub mod adamw;
 pub mod bias;
