@@ -45,14 +45,20 @@ pub fn run(b: Bench) -> Result<()> {
 
 /// Median wall time of `f` over `n` runs (at least one), in seconds; the first error stops it.
 pub fn median_s(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    let mut t: Vec<f64> = (0..n.max(1))
+    let t: Vec<f64> = (0..n.max(1))
         .map(|_| {
             let s = Instant::now();
             f().map(|()| s.elapsed().as_secs_f64())
         })
         .collect::<Result<_>>()?;
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
+    Ok(middle(t))
+}
+
+/// The middle value of `v` (the upper one of the two for an even count; 0 for none): the median the
+/// benches report.
+pub fn middle(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
 /// A UV sphere with `rings × segs` quads (≈ 2·rings·segs faces), radially perturbed by `bump`.

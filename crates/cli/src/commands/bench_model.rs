@@ -15,7 +15,7 @@ use tssr_model::encoder::Task;
 use tssr_model::network::{LevelInputs, TssrNet};
 use tssr_model::{flops, params};
 
-use super::bench::{dense_sphere, median_s, peak_rss_mib};
+use super::bench::{dense_sphere, median_s, middle, peak_rss_mib};
 use super::info::resolve_config;
 
 #[derive(clap::Args)]
@@ -109,9 +109,7 @@ fn forward_passes(net: &TssrNet, batch: &Batch) -> Result<()> {
 /// Per phase, the median over the timed steps, in ms (the phases' medians need not sum to the step's).
 fn median_phases_ms(runs: &[StepPhases]) -> serde_json::Value {
     let median = |phase: fn(&StepPhases) -> std::time::Duration| {
-        let mut ms: Vec<f64> = runs.iter().map(|p| phase(p).as_secs_f64() * 1e3).collect();
-        ms.sort_by(f64::total_cmp);
-        ms.get(ms.len() / 2).copied().unwrap_or(0.0)
+        middle(runs.iter().map(|p| phase(p).as_secs_f64() * 1e3).collect())
     };
     serde_json::json!({
         "encoder": median(|p| p.encoder), "sculptor": median(|p| p.sculptor), "refiner": median(|p| p.refiner),

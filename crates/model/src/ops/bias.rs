@@ -3,9 +3,8 @@
 //! blocks in parallel.
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
-use rayon::prelude::*;
 
-use super::{contiguous_f32, fused_applies, row_chunk, rows_per_task, uninit_f32};
+use super::{contiguous_f32, fused_applies, par_block_sums, row_chunk, rows_per_task, uninit_f32};
 
 struct BiasOp;
 
@@ -51,25 +50,11 @@ fn column_sums(dy: &Tensor, n: usize) -> candle_core::Result<Tensor> {
         let (storage, layout) = dy.storage_and_layout();
         let candle_core::Storage::Cpu(cpu) = &*storage else { candle_core::bail!("bias: gradient not on the CPU") };
         let g = contiguous_f32(cpu, layout)?;
-        g.par_chunks(rows_per_task(n) * n)
-            .map(|block| {
-                let mut acc = vec![0f32; n];
-                for row in block.chunks_exact(n) {
-                    for (a, &v) in acc.iter_mut().zip(row) {
-                        *a += v;
-                    }
-                }
-                acc
-            })
-            .reduce(
-                || vec![0f32; n],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(&b) {
-                        *x += y;
-                    }
-                    a
-                },
-            )
+        par_block_sums(g.len(), rows_per_task(n) * n, n, |start, end, acc| {
+            for row in g[start..end].chunks_exact(n) {
+                acc.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
+            }
+        })
     };
     Tensor::from_vec(sums, n, dy.device())
 }

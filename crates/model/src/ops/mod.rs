@@ -54,3 +54,24 @@ fn uninit_f32(len: usize, chunk: usize, fill: impl Fn(usize, &mut [MaybeUninit<f
     unsafe { v.set_len(len) };
     v
 }
+
+/// Σ of per-block partial sums `[n]` over the blocks of `chunk` values of a `len`-value input, in
+/// parallel: `add(start, end, acc)` adds the rows of values `start..end` into `acc` (a gain's or a
+/// bias's gradient, summed over rows).
+fn par_block_sums(len: usize, chunk: usize, n: usize, add: impl Fn(usize, usize, &mut [f32]) + Sync) -> Vec<f32> {
+    let chunk = chunk.max(1);
+    (0..len.div_ceil(chunk))
+        .into_par_iter()
+        .map(|c| {
+            let mut acc = vec![0f32; n];
+            add(c * chunk, ((c + 1) * chunk).min(len), &mut acc);
+            acc
+        })
+        .reduce(
+            || vec![0f32; n],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        )
+}

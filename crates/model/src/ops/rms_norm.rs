@@ -2,9 +2,8 @@
 //! dx = r·(g⊙dy) − x·r³/D · Σⱼ gⱼ dyⱼ xⱼ,  dg = Σ_rows dy ⊙ x · r.
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, D};
-use rayon::prelude::*;
 
-use super::{contiguous_f32 as slice, fused_applies, row_chunk, uninit_f32};
+use super::{contiguous_f32 as slice, fused_applies, par_block_sums, row_chunk, uninit_f32};
 
 struct RmsNormOp {
     eps: f32,
@@ -102,26 +101,14 @@ impl candle_core::CustomOp3 for RmsNormBwd {
                 Ok((CpuStorage::F32(dx), l1.shape().clone()))
             }
             Wrt::Gain => {
-                let dg = x
-                    .par_chunks(chunk)
-                    .zip(dy.par_chunks(chunk))
-                    .map(|(xc, dyc)| {
-                        let mut dg = vec![0f32; d];
-                        for (xr, dyr) in xc.chunks_exact(d).zip(dyc.chunks_exact(d)) {
-                            let r = inv_rms(xr);
-                            for ((a, &xv), &dv) in dg.iter_mut().zip(xr).zip(dyr) {
-                                *a += dv * xv * r;
-                            }
+                let dg = par_block_sums(x.len(), chunk, d, |start, end, acc| {
+                    for (xr, dyr) in x[start..end].chunks_exact(d).zip(dy[start..end].chunks_exact(d)) {
+                        let r = inv_rms(xr);
+                        for ((a, &xv), &dv) in acc.iter_mut().zip(xr).zip(dyr) {
+                            *a += dv * xv * r;
                         }
-                        dg
-                    })
-                    .reduce(
-                        || vec![0f32; d],
-                        |mut a, b| {
-                            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-                            a
-                        },
-                    );
+                    }
+                });
                 Ok((CpuStorage::F32(dg), l2.shape().clone()))
             }
         }
