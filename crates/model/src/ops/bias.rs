@@ -70,25 +70,14 @@ pub fn add_bias(x: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::Device;
 
     #[test]
     fn fused_matches_broadcast_add_forward_and_gradients() {
         let dev = Device::Cpu;
         // Enough rows for several parallel blocks, and a row count that does not fill the last.
-        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap()).unwrap();
-        let b = Var::from_tensor(&Tensor::randn(0f32, 1.0, 96, &dev).unwrap()).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap();
-        let run = |fused: bool| {
-            let y = if fused { add_bias(x.as_tensor(), b.as_tensor()) } else { x.broadcast_add(b.as_tensor()) };
-            let y = y.unwrap();
-            let gr = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            [y, gr.get(x.as_tensor()).unwrap().clone(), gr.get(b.as_tensor()).unwrap().clone()]
-        };
-        for (a, b) in run(true).into_iter().zip(run(false)) {
-            assert_eq!(a.dims(), b.dims());
-            let diff = crate::test_util::max_abs_diff(&a, &b);
-            assert!(diff < 1e-3, "{diff}");
-        }
+        let x = Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap();
+        let b = Tensor::randn(0f32, 1.0, 96, &dev).unwrap();
+        crate::test_util::assert_op2_matches(&x, &b, add_bias, |x, b| x.broadcast_add(b), 1e-3);
     }
 }

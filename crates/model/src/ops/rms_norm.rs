@@ -135,24 +135,14 @@ pub fn rms_norm_composite(x: &Tensor, g: &Tensor, eps: f64) -> candle_core::Resu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::Device;
 
     #[test]
     fn fused_matches_composite_forward_and_gradients() {
         let dev = Device::Cpu;
-        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap()).unwrap();
-        let g = Var::from_tensor(&Tensor::randn(1f32, 0.3, 48, &dev).unwrap()).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap();
-        let run = |f: &dyn Fn(&Tensor, &Tensor) -> candle_core::Result<Tensor>| {
-            let y = f(x.as_tensor(), g.as_tensor()).unwrap();
-            let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            (y, grads.get(x.as_tensor()).unwrap().clone(), grads.get(g.as_tensor()).unwrap().clone())
-        };
-        let (y1, dx1, dg1) = run(&|x, g| rms_norm(x, g, 1e-6));
-        let (y2, dx2, dg2) = run(&|x, g| rms_norm_composite(x, g, 1e-6));
-        for (a, b, what) in [(y1, y2, "y"), (dx1, dx2, "dx"), (dg1, dg2, "dg")] {
-            let diff = crate::test_util::max_abs_diff(&a, &b);
-            assert!(diff < 1e-4, "{what}: {diff}");
-        }
+        let x = Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap();
+        let g = Tensor::randn(1f32, 0.3, 48, &dev).unwrap();
+        let fused = |x: &Tensor, g: &Tensor| rms_norm(x, g, 1e-6);
+        crate::test_util::assert_op2_matches(&x, &g, fused, |x, g| rms_norm_composite(x, g, 1e-6), 1e-4);
     }
 }

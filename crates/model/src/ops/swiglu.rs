@@ -101,27 +101,13 @@ pub fn swiglu_composite(g: &Tensor, u: &Tensor) -> candle_core::Result<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::Device;
 
     #[test]
     fn fused_matches_composite_forward_and_gradients() {
         let dev = Device::Cpu;
-        let g = Var::from_tensor(&Tensor::randn(0f32, 2.0, (4, 70_000), &dev).unwrap()).unwrap();
-        let u = Var::from_tensor(&Tensor::randn(0f32, 1.0, (4, 70_000), &dev).unwrap()).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (4, 70_000), &dev).unwrap();
-        let run = |fused: bool| {
-            let y = if fused {
-                swiglu(g.as_tensor(), u.as_tensor())
-            } else {
-                swiglu_composite(g.as_tensor(), u.as_tensor())
-            }
-            .unwrap();
-            let gr = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            [y, gr.get(g.as_tensor()).unwrap().clone(), gr.get(u.as_tensor()).unwrap().clone()]
-        };
-        for (a, b) in run(true).into_iter().zip(run(false)) {
-            let diff = crate::test_util::max_abs_diff(&a, &b);
-            assert!(diff < 1e-4, "{diff}");
-        }
+        let g = Tensor::randn(0f32, 2.0, (4, 70_000), &dev).unwrap();
+        let u = Tensor::randn(0f32, 1.0, (4, 70_000), &dev).unwrap();
+        crate::test_util::assert_op2_matches(&g, &u, swiglu, swiglu_composite, 1e-4);
     }
 }
