@@ -137,6 +137,38 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
     Ok(Loaded { config, varmap, extra, metadata })
 }
 
+/// The model weights of checkpoint `path` as the start of a new run whose network (`cfg`) may have
+/// parameters the checkpoint lacks (fine-tuning, `tssr train --init-from`): every weight of the
+/// checkpoint must be one of `cfg`'s with the same shape; the names of `cfg`'s weights it lacks are
+/// returned (they are drawn fresh by the caller). Optimiser state (`extra_prefixes`) is dropped.
+pub fn load_for_fine_tuning(
+    path: &Path,
+    cfg: &Config,
+    device: &Device,
+    extra_prefixes: &[&str],
+) -> Result<(VarMap, Vec<String>)> {
+    let loaded = load(path, device, extra_prefixes)?;
+    let expected = parameter_shapes(cfg)?;
+    let tensors = varmap_tensors(&loaded.varmap);
+    let mut problems = Vec::new();
+    for (name, t) in &tensors {
+        match expected.get(name) {
+            None => problems.push(format!("{name} is not a weight of the new config")),
+            Some(shape) if shape.as_slice() != t.dims() => {
+                problems.push(format!("{name} has shape {:?}, the new config needs {shape:?}", t.dims()))
+            }
+            _ => {}
+        }
+    }
+    if !problems.is_empty() {
+        let n = problems.len();
+        problems.truncate(12);
+        return Err(err(path, format!("cannot start the new config from it ({n} problems): {}", problems.join("; "))));
+    }
+    let new = expected.keys().filter(|k| !tensors.contains_key(*k)).cloned().collect();
+    Ok((loaded.varmap, new))
+}
+
 /// Write the model weights of checkpoint `src` (and its metadata) to `dst` as `dtype` (f32, or f16 /
 /// bf16 at half the size; loading widens them to f32), dropping every other tensor (e.g. optimiser
 /// state): an inference checkpoint. Returns the bytes written.

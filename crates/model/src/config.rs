@@ -78,6 +78,10 @@ pub struct Config {
     /// Largest face count the model is trained and sampled for.
     pub max_faces: usize,
     pub norm_eps: f64,
+    /// Absolute per-token signals added to the token embedding: face fraction (f + ½)/N, slot
+    /// i mod 9 and N ([`crate::signals`]; tssr's addition, off in every preset, TSSR only).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub position_signals: bool,
 }
 
 impl Config {
@@ -102,6 +106,7 @@ impl Config {
             windows: Windows { token: Some(8), vertex: Some(16), face: None },
             max_faces: 300,
             norm_eps: 1e-6,
+            position_signals: false,
         }
     }
 
@@ -227,6 +232,9 @@ impl Config {
         }
         if self.arch == (Arch::Ar { layers: 0 }) {
             return bad("the AR baseline needs at least 1 layer".into());
+        }
+        if self.position_signals && !self.arch.is_tssr() {
+            return bad("position_signals is a TSSR option; the AR baseline has its own slot embedding".into());
         }
         if self.condition_interval == 0 {
             return bad("condition_interval must be at least 1".into());

@@ -96,7 +96,18 @@ pub fn seeded<N>(
     device: &Device,
     build: impl FnOnce(&Config, VarBuilder) -> Result<N>,
 ) -> Result<(VarMap, N)> {
-    let varmap = VarMap::new();
+    seeded_onto(VarMap::new(), cfg, seed, device, build)
+}
+
+/// [`seeded`] onto a varmap that may hold some weights already (fine-tuning): those are kept (their
+/// shapes checked), the rest are drawn from `seed` as in a fresh network.
+pub fn seeded_onto<N>(
+    varmap: VarMap,
+    cfg: &Config,
+    seed: u64,
+    device: &Device,
+    build: impl FnOnce(&Config, VarBuilder) -> Result<N>,
+) -> Result<(VarMap, N)> {
     let net = {
         let backend = Seeded { varmap: &varmap, seed, lock: Mutex::new(()) };
         let vb = VarBuilder::from_backend(Box::new(backend), DType::F32, device.clone());

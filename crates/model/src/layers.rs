@@ -47,6 +47,11 @@ impl Linear {
         let l = candle_nn::linear_no_bias(d_in, d_out, vb)?;
         Ok(Linear { weight: l.weight().clone(), bias: None })
     }
+    /// Without a bias, all weights zero (a layer that adds nothing until trained).
+    pub fn zeros(d_in: usize, d_out: usize, vb: VarBuilder) -> Result<Linear> {
+        let weight = vb.get_with_hints((d_out, d_in), "weight", candle_nn::Init::Const(0.0))?;
+        Ok(Linear { weight, bias: None })
+    }
     /// `[d_out, d_in]`.
     pub fn weight(&self) -> &Tensor {
         &self.weight

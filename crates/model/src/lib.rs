@@ -22,6 +22,7 @@ pub mod network;
 pub mod ops;
 pub mod params;
 pub mod rope;
+pub mod signals;
 #[cfg(test)]
 mod test_util;
 pub mod trainer;

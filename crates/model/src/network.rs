@@ -12,6 +12,7 @@ use crate::encoder::{Context, Task};
 use crate::error::{ModelError, Result};
 use crate::layers::Linear;
 use crate::rope::{Level, RopeTable};
+use crate::signals::PositionSignals;
 
 /// Shortening factor between levels.
 const SHORTEN: usize = 3;
@@ -29,6 +30,8 @@ pub struct LevelInputs {
     pub ropes: [RopeTable; 3],
     /// `[B, S_level]` u8 key-padding masks (1 = real), or `None` without padding.
     pub masks: [Option<Tensor>; 3],
+    /// Position-signal features `[B or 1, S, F]` when the config has them ([`crate::signals`]).
+    pub signals: Option<Tensor>,
 }
 
 impl LevelInputs {
@@ -47,7 +50,23 @@ impl LevelInputs {
                 [Some(v.clone()), Some(vertex), Some(face)]
             }
         };
-        Ok(LevelInputs { ropes, masks })
+        let signals = if cfg.position_signals {
+            // N per item: its real faces (every face when nothing is padded).
+            let faces: Vec<usize> = match &masks[2] {
+                None => vec![s / 9],
+                Some(f) => f
+                    .to_dtype(candle_core::DType::U32)?
+                    .sum(1)?
+                    .to_vec1::<u32>()?
+                    .into_iter()
+                    .map(|n| n as usize)
+                    .collect(),
+            };
+            Some(crate::signals::features(s, &faces, device)?)
+        } else {
+            None
+        };
+        Ok(LevelInputs { ropes, masks, signals })
     }
 
     fn side(&self, level: usize) -> Side<'_> {
@@ -70,6 +89,7 @@ pub struct TssrNet {
     tok_up: Stack,
     head: Linear,
     classifier: [Linear; 3],
+    signals: Option<PositionSignals>,
     pub context: Context,
 }
 
@@ -101,6 +121,10 @@ impl TssrNet {
                 Linear::new(d / 2, d / 4, vb.pp("classifier.1"))?,
                 Linear::new(d / 4, 1, vb.pp("classifier.2"))?,
             ],
+            signals: match cfg.position_signals {
+                true => Some(PositionSignals::new(cfg, vb.pp("signals"))?),
+                false => None,
+            },
             context: Context::new(cfg, vb.pp("context"))?,
         })
     }
@@ -143,7 +167,12 @@ impl TssrNet {
         let (t, v, f) = (levels.side(0), levels.side(1), levels.side(2));
 
         let e = self.embed.forward(x)?; // [B, S, d]
-                                        // Token level, down: attends to the token embeddings.
+        let e = match (&self.signals, &levels.signals) {
+            (Some(p), Some(feats)) => e.broadcast_add(&p.forward(feats)?)?,
+            (None, _) => e,
+            (Some(_), None) => return Err(ModelError::Input("level inputs built without position signals".into())),
+        };
+        // Token level, down: attends to the token embeddings.
         let h0 = self.tok_down.forward(
             &e,
             t,

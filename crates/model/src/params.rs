@@ -71,7 +71,7 @@ fn part_of(name: &str) -> &'static str {
         "classifier"
     } else if name.starts_with("head") {
         "head"
-    } else if name.starts_with("embed") {
+    } else if name.starts_with("embed") || name.starts_with("signals") {
         "embed"
     } else {
         "hourglass"

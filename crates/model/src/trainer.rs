@@ -94,14 +94,26 @@ impl Trainer {
     /// A fresh run: weights drawn from the seed.
     pub fn new(config: Config, settings: TrainSettings, device: &Device) -> Result<Trainer> {
         config.validate()?;
-        if settings.data.max_faces > config.max_faces {
-            return Err(ModelError::Input(format!(
-                "the data's face limit {} is over the config's max_faces {}",
-                settings.data.max_faces, config.max_faces
-            )));
-        }
+        check_face_limit(&config, &settings)?;
         let (varmap, net) = seeded(&config, derive(settings.seed, TAG_INIT, 0), device, Network::new)?;
         Trainer::assemble(config, settings, varmap, net, device, 0.0)
+    }
+
+    /// A new run whose weights start from checkpoint `init` (fine-tuning: a fresh optimiser, step 0);
+    /// weights the checkpoint lacks (e.g. layers its config did not have) are drawn from the seed.
+    /// Returns the run and the names of those new weights.
+    pub fn init_from(
+        config: Config,
+        settings: TrainSettings,
+        init: &Path,
+        device: &Device,
+    ) -> Result<(Trainer, Vec<String>)> {
+        config.validate()?;
+        check_face_limit(&config, &settings)?;
+        let (prefilled, new) = checkpoint::load_for_fine_tuning(init, &config, device, &[AdamW::PREFIX])?;
+        let seed = derive(settings.seed, TAG_INIT, 0);
+        let (varmap, net) = crate::init::seeded_onto(prefilled, &config, seed, device, Network::new)?;
+        Ok((Trainer::assemble(config, settings, varmap, net, device, 0.0)?, new))
     }
 
     fn assemble(
@@ -240,6 +252,16 @@ impl Trainer {
     }
 }
 
+fn check_face_limit(config: &Config, settings: &TrainSettings) -> Result<()> {
+    if settings.data.max_faces > config.max_faces {
+        return Err(ModelError::Input(format!(
+            "the data's face limit {} is over the config's max_faces {}",
+            settings.data.max_faces, config.max_faces
+        )));
+    }
+    Ok(())
+}
+
 /// See [`Trainer::validate`].
 pub fn validate(net: &TssrNet, items: &[Item], seed: u64, device: &Device) -> Result<Validation> {
     let cfg = net.config();
@@ -342,5 +364,30 @@ mod tests {
         let too_big = TrainSettings { data: DataOptions { max_faces: 10_000, ..settings().data }, ..settings() };
         let e = Trainer::new(micro(), too_big, &dev).err().unwrap().to_string();
         assert!(e.contains("max_faces"), "{e}");
+    }
+
+    /// `init_from` keeps every weight of the checkpoint, draws only what the new config adds (the
+    /// zero-initialised position signals), so the new network computes what the old one did, and it
+    /// refuses a checkpoint whose shapes do not fit.
+    #[test]
+    fn init_from_keeps_the_weights_and_adds_zero_signals() {
+        let dev = Device::Cpu;
+        let mut old = Trainer::new(micro(), settings(), &dev).unwrap();
+        old.step().unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let w = dir.path().join("w.safetensors");
+        old.save_weights(&w, 0.0).unwrap();
+        let with = Config { position_signals: true, ..micro() };
+        let (new, added) = Trainer::init_from(with.clone(), settings(), &w, &dev).unwrap();
+        assert_eq!(added, vec!["signals.weight".to_string()]);
+        assert_eq!(new.step_count(), 0);
+        let (a, b) = (varmap_tensors(old.varmap()), varmap_tensors(new.varmap()));
+        for (k, t) in &a {
+            assert_eq!(max_abs_diff(t, &b[k]), 0.0, "{k}");
+        }
+        assert_eq!(new.validate().unwrap(), old.validate().unwrap(), "zero signals change nothing");
+        let wider = Config { d_model: 64, ..with };
+        let e = Trainer::init_from(wider, settings(), &w, &dev).err().unwrap().to_string();
+        assert!(e.contains("w.safetensors") && e.contains("shape"), "{e}");
     }
 }

@@ -136,6 +136,15 @@ struct SettingsArgs {
     /// Held-out validation shapes. Default: 16.
     #[arg(long)]
     validation_items: Option<usize>,
+    /// Start the new run's weights from this checkpoint (weights only: a fresh optimiser, step 0);
+    /// weights --config has and the checkpoint lacks are drawn from the seed (zeros for new
+    /// position signals), and the log names them.
+    #[arg(long)]
+    init_from: Option<PathBuf>,
+    /// Add the absolute position signals to the network (face fraction, slot, face count; tssr's
+    /// addition, see docs/method.md), whatever --config says.
+    #[arg(long)]
+    position_signals: bool,
 }
 
 impl SettingsArgs {
@@ -162,10 +171,13 @@ impl SettingsArgs {
             || s.lambda_connection.is_some()
             || s.no_refiner
             || s.validation_items.is_some()
+            || s.init_from.is_some()
+            || s.position_signals
     }
 
     fn build(&self) -> Result<(tssr_model::Config, TrainSettings)> {
-        let config = resolve_config(self.config.as_deref().unwrap_or("tiny"))?;
+        let mut config = resolve_config(self.config.as_deref().unwrap_or("tiny"))?;
+        config.position_signals |= self.position_signals;
         let config = match self.model.unwrap_or_default() {
             ModelKind::Tssr => config,
             ModelKind::Ar => tssr_model::ar::matched_config(&config)?,
@@ -369,7 +381,17 @@ pub fn run(a: Args) -> Result<()> {
             bail!("{}: a run is already here (use --resume to continue it, or another --out)", ckpt.display());
         }
         let (config, settings) = a.settings.build()?;
-        Trainer::new(config, settings, &device)?
+        match &a.settings.init_from {
+            None => Trainer::new(config, settings, &device)?,
+            Some(init) => {
+                let (trainer, new) = Trainer::init_from(config, settings, init, &device)?;
+                match new.len() {
+                    0 => eprintln!("init: every weight from {}", init.display()),
+                    n => eprintln!("init: weights from {}; {n} new, drawn fresh: {}", init.display(), new.join(", ")),
+                }
+                trainer
+            }
+        }
     };
     if let Some(spec) = &a.cooldown {
         let c = parse_cooldown(spec, a.steps)?;

@@ -139,7 +139,12 @@ impl ArNet {
 /// the number of decoder layers whose parameter count is nearest to the TSSR network's.
 pub fn matched_config(tssr: &Config) -> Result<Config> {
     let target = parameter_counts(&Config { arch: Arch::Tssr, ..tssr.clone() })?["total"] as i64;
-    let with = |layers| Config { name: format!("{}-ar", tssr.name), arch: Arch::Ar { layers }, ..tssr.clone() };
+    let with = |layers| Config {
+        name: format!("{}-ar", tssr.name),
+        arch: Arch::Ar { layers },
+        position_signals: false,
+        ..tssr.clone()
+    };
     let count = |layers| -> Result<i64> { Ok(parameter_counts(&with(layers))?["total"] as i64) };
     let mut best = (i64::MAX, 1);
     for layers in 1..=256 {
