@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use candle_core::Device;
 use tssr_model::device::DeviceChoice;
-use tssr_model::diffusion::{Method, SamplerOptions};
-use tssr_model::generate::Model;
+use tssr_model::infer::Model;
+use tssr_model::tssr::{Method, SamplerOptions};
 
 /// The built-in model (committed under `weights/`, see `weights/README.md`).
 pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");

@@ -10,8 +10,8 @@ use serde::Serialize;
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
-use tssr_model::evaluate::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
-use tssr_model::generate::Model;
+use tssr_model::eval::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
+use tssr_model::infer::Model;
 
 pub struct Report {
     dir: PathBuf,

@@ -7,7 +7,7 @@ use candle_nn::VarBuilder;
 use crate::ar::ArNet;
 use crate::config::{Arch, Config};
 use crate::error::Result;
-use crate::network::TssrNet;
+use crate::tssr::network::TssrNet;
 
 /// A network of either kind.
 // One per loaded model, never in a collection: boxing the larger variant would buy nothing.

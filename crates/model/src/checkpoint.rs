@@ -187,7 +187,7 @@ pub fn export_weights(src: &Path, dst: &Path, extra_prefixes: &[&str], dtype: DT
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::TssrNet;
+    use crate::tssr::network::TssrNet;
     use candle_nn::VarBuilder;
 
     fn tiny() -> Config {

@@ -79,7 +79,7 @@ pub struct Config {
     pub max_faces: usize,
     pub norm_eps: f64,
     /// Absolute per-token signals added to the token embedding: face fraction (f + ½)/N, slot
-    /// i mod 9 and N ([`crate::signals`]; tssr's addition, off in every preset, TSSR only).
+    /// i mod 9 and N ([`crate::tssr::signals`]; tssr's addition, off in every preset, TSSR only).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub position_signals: bool,
 }

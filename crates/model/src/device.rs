@@ -1,6 +1,6 @@
 //! Where the model runs: `cpu`, `cuda[:N]`, or `auto` (CUDA when this build has it and a device
 //! answers, else the CPU). The same model code runs on both; only the attention kernel differs (the
-//! fused CPU kernel on the CPU, candle's kernels elsewhere, see [`crate::attention`]).
+//! fused CPU kernel on the CPU, candle's kernels elsewhere, see [`tssr_kernels::attention`]).
 
 use std::fmt;
 use std::str::FromStr;

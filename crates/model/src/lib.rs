@@ -1,32 +1,22 @@
-//! The TSSR network (method.md §3) in candle: an hourglass transformer over token → vertex → face
-//! levels with multi-level RoPE, level cross-attention and a Perceiver point encoder, plus a fused
-//! FlashAttention-2 kernel for CPU.
+//! The TSSR model (method.md): the networks (the TSSR hourglass denoiser and the autoregressive
+//! baseline), their training, inference and evaluation, on candle with fused CPU kernels.
 
 pub mod ar;
 pub mod arch;
-pub mod attention;
-pub mod block;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod device;
-pub mod diffusion;
-pub mod encoder;
 pub mod error;
-pub mod evaluate;
-pub mod flops;
-pub mod generate;
-pub mod init;
-pub mod layers;
-pub mod network;
-pub mod ops;
+pub mod eval;
+pub mod infer;
+pub mod nn;
 pub mod params;
-pub mod rope;
-pub mod signals;
 #[cfg(test)]
 mod test_util;
-pub mod trainer;
+pub mod train;
+pub mod tssr;
 
 pub use config::Config;
 pub use error::{ModelError, Result};
-pub use network::TssrNet;
+pub use tssr::network::TssrNet;

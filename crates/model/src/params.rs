@@ -81,7 +81,7 @@ fn part_of(name: &str) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::TssrNet;
+    use crate::tssr::network::TssrNet;
     use candle_nn::VarMap;
 
     #[test]

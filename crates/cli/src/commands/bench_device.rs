@@ -6,10 +6,11 @@
 use anyhow::{ensure, Result};
 use candle_core::{Device, Tensor, D};
 use rand::SeedableRng;
-use tssr_model::attention::{plain_attention, AttnSpec, Window};
-use tssr_model::diffusion::optim::{AdamW, AdamWConfig};
-use tssr_model::diffusion::{train_step, Batch, TrainOptions};
-use tssr_model::init::seeded_network;
+use tssr_kernels::attention::{plain_attention, AttnSpec, Window};
+use tssr_model::nn::init::seeded_network;
+use tssr_model::train::batch::Batch;
+use tssr_model::train::optim::{AdamW, AdamWConfig};
+use tssr_model::tssr::{train_step, TrainOptions};
 
 use super::bench::median_s;
 use super::bench_model::{make_batch, StepInputs};
@@ -79,15 +80,15 @@ pub fn run(a: Args) -> Result<()> {
         (
             "rms_norm",
             diff(
-                &tssr_model::ops::rms_norm::rms_norm(&x, &g, 1e-6)?,
-                &tssr_model::ops::rms_norm::rms_norm(&xd, &gd, 1e-6)?,
+                &tssr_kernels::ops::rms_norm::rms_norm(&x, &g, 1e-6)?,
+                &tssr_kernels::ops::rms_norm::rms_norm(&xd, &gd, 1e-6)?,
             )?,
         ),
         (
             "windowed_attention",
             // The CPU runs the fused kernel, the device candle's ops: the two implementations agree.
             diff(
-                &tssr_model::attention::attention(&qkv[0], &qkv[1], &qkv[2], &spec)?,
+                &tssr_kernels::attention::attention(&qkv[0], &qkv[1], &qkv[2], &spec)?,
                 &plain_attention(&qkvd[0], &qkvd[1], &qkvd[2], &spec)?,
             )?,
         ),

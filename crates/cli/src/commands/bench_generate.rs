@@ -8,11 +8,11 @@ use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_model::ar::decode::{generate as ar_generate, ArOptions};
 use tssr_model::ar::{matched_config, ArNet};
-use tssr_model::diffusion::sampler::{cloud_tensor, sample};
-use tssr_model::diffusion::SamplerOptions;
-use tssr_model::init::seeded;
-use tssr_model::network::TssrNet;
+use tssr_model::nn::init::seeded;
 use tssr_model::params::parameter_counts;
+use tssr_model::tssr::network::TssrNet;
+use tssr_model::tssr::sampler::{cloud_tensor, sample};
+use tssr_model::tssr::SamplerOptions;
 
 use super::bench::median_s;
 use super::info::resolve_config;

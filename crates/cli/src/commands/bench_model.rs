@@ -9,11 +9,12 @@ use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
 use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
-use tssr_model::diffusion::optim::{AdamW, AdamWConfig};
-use tssr_model::diffusion::{train_step_phased, Batch, StepPhases, TrainOptions};
-use tssr_model::encoder::Task;
-use tssr_model::network::{LevelInputs, TssrNet};
-use tssr_model::{flops, params};
+use tssr_model::nn::encoder::Task;
+use tssr_model::train::batch::Batch;
+use tssr_model::train::optim::{AdamW, AdamWConfig};
+use tssr_model::tssr::network::{LevelInputs, TssrNet};
+use tssr_model::tssr::{train_step_phased, StepPhases, TrainOptions};
+use tssr_model::{nn::flops, params};
 
 use super::bench::{dense_sphere, median_s, middle, peak_rss_mib};
 use super::info::resolve_config;

@@ -7,11 +7,11 @@ use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
-use tssr_model::evaluate::{
+use tssr_model::eval::{
     folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut,
 };
-use tssr_model::generate::Model;
-use tssr_model::trainer::TrainSettings;
+use tssr_model::infer::Model;
+use tssr_model::train::trainer::TrainSettings;
 
 use crate::input::Up;
 use crate::model_args::{CheckpointArg, SamplerArgs};

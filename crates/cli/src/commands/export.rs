@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use candle_core::DType;
 use tssr_model::checkpoint::export_weights;
-use tssr_model::diffusion::optim::AdamW;
+use tssr_model::train::optim::AdamW;
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -11,7 +11,7 @@ use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
 use tssr_mesh::{Mesh, PointCloud};
 use tssr_model::arch::Network;
-use tssr_model::generate::Condition;
+use tssr_model::infer::Condition;
 
 use crate::input::{MeshInput, Up};
 use crate::model_args::{CheckpointArg, SamplerArgs};

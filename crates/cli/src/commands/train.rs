@@ -16,9 +16,9 @@ use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::render::{line_chart, Series};
 use tssr_mesh::shapes::{Family, Yaw};
 use tssr_model::data::{Curriculum, DataOptions, Source};
-use tssr_model::diffusion::optim::{AdamWConfig, Cooldown};
-use tssr_model::diffusion::TrainOptions;
-use tssr_model::trainer::{TrainSettings, Trainer};
+use tssr_model::train::optim::{AdamWConfig, Cooldown};
+use tssr_model::train::trainer::{TrainSettings, Trainer};
+use tssr_model::tssr::TrainOptions;
 
 use super::info::resolve_config;
 use crate::input::Up;

@@ -7,9 +7,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::tokenizer::{TokenSeq, Vocab};
 
-use super::{ArBlock, ArNet};
+use super::network::{ArBlock, ArNet};
 use crate::error::{ModelError, Result};
-use crate::rope::RopeTable;
+use crate::nn::rope::RopeTable;
 
 /// AR sampling settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -143,7 +143,7 @@ pub fn generate(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: imp
 mod tests {
     use super::*;
     use crate::config::{Arch, Config};
-    use crate::init::seeded;
+    use crate::nn::init::seeded;
 
     fn net() -> ArNet {
         let cfg = Config { arch: Arch::Ar { layers: 2 }, max_faces: 6, ..Config::micro() };

@@ -5,11 +5,11 @@ use candle_core::{Device, Tensor};
 use tssr_mesh::tokenizer::Vocab;
 
 use super::ArNet;
-use crate::diffusion::batch::Batch;
-use crate::diffusion::losses::{mask_f32, weighted_cross_entropy};
-use crate::diffusion::optim::AdamW;
-use crate::diffusion::StepLosses;
 use crate::error::Result;
+use crate::train::batch::Batch;
+use crate::train::optim::AdamW;
+use crate::tssr::losses::{mask_f32, weighted_cross_entropy};
+use crate::tssr::StepLosses;
 
 /// Teacher-forcing inputs and targets of a batch, `S + 1` positions per item: input [BOS] then the
 /// GT tokens (then [PAD]); target the GT tokens, then [EOS] (class V), then nothing (weight 0).
@@ -93,8 +93,8 @@ pub fn evaluate(net: &ArNet, batches: &[Batch]) -> Result<(f64, f64)> {
 mod tests {
     use super::*;
     use crate::config::{Arch, Config};
-    use crate::diffusion::optim::AdamWConfig;
-    use crate::init::seeded;
+    use crate::nn::init::seeded;
+    use crate::train::optim::AdamWConfig;
 
     fn batch(cfg: &Config) -> Batch {
         crate::test_util::shape_batch(cfg, 10, 30)

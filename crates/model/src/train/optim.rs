@@ -8,7 +8,7 @@ use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 
 use crate::error::{ModelError, Result};
-use crate::ops::adamw::{self, AdamWStep};
+use tssr_kernels::ops::adamw::{self, AdamWStep};
 
 /// Optimiser settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

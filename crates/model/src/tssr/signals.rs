@@ -18,7 +18,7 @@ use candle_nn::VarBuilder;
 
 use crate::config::Config;
 use crate::error::Result;
-use crate::layers::Linear;
+use crate::nn::layers::Linear;
 
 /// Frequencies of the sin/cos features of the face fraction u.
 pub const OCTAVES: usize = 6;

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::config::Config;
 use crate::error::Result;
-use crate::network::TssrNet;
+use crate::tssr::network::TssrNet;
 
 struct Seeded<'a> {
     varmap: &'a VarMap,

@@ -14,10 +14,10 @@ use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
 
 use crate::data::{derive, scan_folder, test_seed, validation_seed, FolderScan, Split};
-use crate::diffusion::SamplerOptions;
 use crate::error::{ModelError, Result};
-use crate::generate::{Condition, Generation, Model};
-use crate::trainer::TrainSettings;
+use crate::infer::{Condition, Generation, Model};
+use crate::train::trainer::TrainSettings;
+use crate::tssr::SamplerOptions;
 
 /// How many faces to ask for (method.md §5; paper Table 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -262,7 +262,7 @@ pub fn summarize(rows: &[Row]) -> Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::init::seeded_network;
+    use crate::nn::init::seeded_network;
     use crate::Config;
     use candle_core::Device;
 

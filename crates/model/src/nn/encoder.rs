@@ -4,10 +4,10 @@
 use candle_core::{DType, Module, Tensor, D};
 use candle_nn::{Embedding, VarBuilder};
 
-use crate::block::{Attention, Side};
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::layers::{Linear, RmsNorm, SwiGlu};
+use crate::nn::block::{Attention, Side};
+use crate::nn::layers::{Linear, RmsNorm, SwiGlu};
 
 /// Which network the shared weights act as (the task flag).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -5,14 +5,14 @@
 use candle_core::{Device, Module, Tensor};
 use candle_nn::{Embedding, VarBuilder};
 
-use crate::attention::Window;
-use crate::block::{Memory, Side, Stack};
 use crate::config::Config;
-use crate::encoder::{Context, Task};
 use crate::error::{ModelError, Result};
-use crate::layers::Linear;
-use crate::rope::{Level, RopeTable};
-use crate::signals::PositionSignals;
+use crate::nn::block::{Memory, Side, Stack};
+use crate::nn::encoder::{Context, Task};
+use crate::nn::layers::Linear;
+use crate::nn::rope::{Level, RopeTable};
+use crate::tssr::signals::PositionSignals;
+use tssr_kernels::attention::Window;
 
 /// Shortening factor between levels.
 const SHORTEN: usize = 3;
@@ -30,7 +30,7 @@ pub struct LevelInputs {
     pub ropes: [RopeTable; 3],
     /// `[B, S_level]` u8 key-padding masks (1 = real), or `None` without padding.
     pub masks: [Option<Tensor>; 3],
-    /// Position-signal features `[B or 1, S, F]` when the config has them ([`crate::signals`]).
+    /// Position-signal features `[B or 1, S, F]` when the config has them ([`crate::tssr::signals`]).
     pub signals: Option<Tensor>,
 }
 
@@ -62,7 +62,7 @@ impl LevelInputs {
                     .map(|n| n as usize)
                     .collect(),
             };
-            Some(crate::signals::features(s, &faces, device)?)
+            Some(crate::tssr::signals::features(s, &faces, device)?)
         } else {
             None
         };

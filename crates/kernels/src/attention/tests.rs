@@ -3,7 +3,7 @@
 use candle_core::{DType, Device, Tensor, Var};
 
 use super::*;
-use crate::test_util::max_abs_diff;
+use crate::testing::max_abs_diff;
 
 const TOL: f32 = 1e-4;
 

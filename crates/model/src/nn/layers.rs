@@ -24,7 +24,7 @@ impl RmsNorm {
 
 impl Module for RmsNorm {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        crate::ops::rms_norm::rms_norm(x, &self.weight, self.eps)
+        tssr_kernels::ops::rms_norm::rms_norm(x, &self.weight, self.eps)
     }
 }
 
@@ -65,7 +65,7 @@ impl Module for Linear {
         let rows = x.elem_count() / d_in.max(1);
         let y = x.reshape((rows, d_in))?.matmul(&self.weight.t()?)?; // [rows, d_out]
         let y = match &self.bias {
-            Some(b) => crate::ops::bias::add_bias(&y, b)?,
+            Some(b) => tssr_kernels::ops::bias::add_bias(&y, b)?,
             None => y,
         };
         let mut out = dims.to_vec();
@@ -98,7 +98,7 @@ impl Module for SwiGlu {
         // `narrow` pads each gradient back to the full width, which costs more than the second matmul saves.
         let g = self.gate.forward(x)?;
         let u = self.up.forward(x)?;
-        self.down.forward(&crate::ops::swiglu::swiglu(&g, &u)?)
+        self.down.forward(&tssr_kernels::ops::swiglu::swiglu(&g, &u)?)
     }
 }
 

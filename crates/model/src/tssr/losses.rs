@@ -2,8 +2,8 @@
 
 use candle_core::{DType, Tensor, D};
 
-use super::batch::Groups;
 use crate::error::Result;
+use crate::train::batch::Groups;
 
 /// Σ w·CE(logits, target) / Σ w. logits `[N, V]`, target `[N]` u32 (clamped into range where w = 0),
 /// weight `[N]` f32. Used for L_mask (w = masked) and L_uniform (w = real).

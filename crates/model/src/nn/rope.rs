@@ -12,7 +12,7 @@ use candle_core::{DType, Device, Tensor, D};
 
 use crate::config::RopeKind;
 use crate::error::Result;
-use crate::ops::rope::HostTable;
+use tssr_kernels::ops::rope::HostTable;
 
 /// The three hourglass levels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -122,7 +122,7 @@ impl RopeTable {
             )));
         }
         if matches!(x.device(), Device::Cpu) && x.dtype() == DType::F32 && x.is_contiguous() {
-            return Ok(crate::ops::rope::rope(x, &self.host, first)?);
+            return Ok(tssr_kernels::ops::rope::rope(x, &self.host, first)?);
         }
         self.apply_composite(x, first)
     }

@@ -3,7 +3,7 @@
 //! (`dy·W`, `dyᵀ·x`), median of 20. `bench_matmul_torch.py` next to this file runs the same shapes.
 //!
 //! ```text
-//! cargo run --release -p tssr-model --example bench_matmul [-- ROWS,ROWS,...]
+//! cargo run --release -p tssr-kernels --example bench_matmul [-- ROWS,ROWS,...]
 //! ```
 
 use std::time::Instant;

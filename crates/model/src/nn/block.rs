@@ -3,11 +3,11 @@
 use candle_core::{Module, Tensor};
 use candle_nn::VarBuilder;
 
-use crate::attention::{attention, AttnSpec, Window};
 use crate::config::Config;
 use crate::error::Result;
-use crate::layers::{Linear, RmsNorm, SwiGlu};
-use crate::rope::RopeTable;
+use crate::nn::layers::{Linear, RmsNorm, SwiGlu};
+use crate::nn::rope::RopeTable;
+use tssr_kernels::attention::{attention, AttnSpec, Window};
 
 /// One side of an attention: the sequence's rotary table and key-padding mask (`[B, S]` u8, 1 = real).
 #[derive(Clone, Copy)]

@@ -143,6 +143,6 @@ mod tests {
         let x = Tensor::randn(0f32, 1.0, (3, 5, 48), &dev).unwrap();
         let g = Tensor::randn(1f32, 0.3, 48, &dev).unwrap();
         let fused = |x: &Tensor, g: &Tensor| rms_norm(x, g, 1e-6);
-        crate::test_util::assert_op2_matches(&x, &g, fused, |x, g| rms_norm_composite(x, g, 1e-6), 1e-4);
+        crate::testing::assert_op2_matches(&x, &g, fused, |x, g| rms_norm_composite(x, g, 1e-6), 1e-4);
     }
 }

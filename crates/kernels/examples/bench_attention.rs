@@ -2,7 +2,7 @@
 //! forward + backward wall time and GFLOP/s, in one run.
 //!
 //! ```text
-//! cargo run --release -p tssr-model --example bench_attention [-- S1,S2,... [B H D [window_faces]]]
+//! cargo run --release -p tssr-kernels --example bench_attention [-- S1,S2,... [B H D [window_faces]]]
 //! ```
 //! Defaults: B = 2, H = 4, D = 64, S ∈ {1024, 4608, 18000} tokens, full attention and a window of
 //! 8 faces at the token level (9 positions per face). The plain path is skipped where its
@@ -21,7 +21,7 @@
 use std::time::{Duration, Instant};
 
 use candle_core::{Device, Result, Tensor, Var};
-use tssr_model::attention::{fused_attention, plain_attention, AttnSpec, Window};
+use tssr_kernels::attention::{fused_attention, plain_attention, AttnSpec, Window};
 
 type AttnFn = fn(&Tensor, &Tensor, &Tensor, &AttnSpec) -> Result<Tensor>;
 

@@ -17,15 +17,15 @@ use crate::arch::Network;
 use crate::checkpoint::{self, varmap_tensors};
 use crate::config::Config;
 use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item};
-use crate::diffusion::batch::Batch;
-use crate::diffusion::losses::{mask_f32, weighted_cross_entropy};
-use crate::diffusion::noise::mask_noise;
-use crate::diffusion::optim::{AdamW, AdamWConfig, Cooldown};
-use crate::diffusion::{train_step, StepLosses, TrainOptions};
-use crate::encoder::Task;
 use crate::error::{ModelError, Result};
-use crate::init::seeded;
-use crate::network::{LevelInputs, TssrNet};
+use crate::nn::encoder::Task;
+use crate::nn::init::seeded;
+use crate::train::batch::Batch;
+use crate::train::optim::{AdamW, AdamWConfig, Cooldown};
+use crate::tssr::losses::{mask_f32, weighted_cross_entropy};
+use crate::tssr::network::{LevelInputs, TssrNet};
+use crate::tssr::noise::mask_noise;
+use crate::tssr::{train_step, StepLosses, TrainOptions};
 
 const TAG_NOISE: u64 = 6;
 const TAG_INIT: u64 = 7;
@@ -112,7 +112,7 @@ impl Trainer {
         check_face_limit(&config, &settings)?;
         let (prefilled, new) = checkpoint::load_for_fine_tuning(init, &config, device, &[AdamW::PREFIX])?;
         let seed = derive(settings.seed, TAG_INIT, 0);
-        let (varmap, net) = crate::init::seeded_onto(prefilled, &config, seed, device, Network::new)?;
+        let (varmap, net) = crate::nn::init::seeded_onto(prefilled, &config, seed, device, Network::new)?;
         Ok((Trainer::assemble(config, settings, varmap, net, device, 0.0)?, new))
     }
 

@@ -5,13 +5,13 @@ use std::time::{Duration, Instant};
 use candle_core::{DType, Device, Tensor, D};
 use rand::Rng;
 
-use super::batch::Batch;
 use super::losses::{connection_loss, mask_f32, weighted_bce_with_logits, weighted_cross_entropy};
 use super::noise::{draw_t, mask_noise};
-use super::optim::AdamW;
-use crate::encoder::Task;
 use crate::error::Result;
-use crate::network::{LevelInputs, TssrNet};
+use crate::nn::encoder::Task;
+use crate::train::batch::Batch;
+use crate::train::optim::AdamW;
+use crate::tssr::network::{LevelInputs, TssrNet};
 
 /// Which losses a step uses (the ablation switches of the trainer).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -217,7 +217,7 @@ pub fn train_step_phased(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::diffusion::optim::AdamWConfig;
+    use crate::train::optim::AdamWConfig;
     use candle_core::DType;
     use candle_nn::{VarBuilder, VarMap};
     use rand::SeedableRng;

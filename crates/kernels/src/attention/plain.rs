@@ -128,11 +128,11 @@ mod tests {
             let spec = AttnSpec::new(16).with_window(Some(window)).with_key_mask(m.as_ref());
             let whole = chunked_attention(&q, &k, &v, &spec, usize::MAX).unwrap();
             let parts = chunked_attention(&q, &k, &v, &spec, 20).unwrap();
-            assert!(crate::test_util::max_abs_diff(&whole, &parts) < 1e-5, "{window:?}");
+            assert!(crate::testing::max_abs_diff(&whole, &parts) < 1e-5, "{window:?}");
             let gw = whole.sqr().unwrap().sum_all().unwrap().backward().unwrap();
             let gp = parts.sqr().unwrap().sum_all().unwrap().backward().unwrap();
             for x in [&q, &k] {
-                let d = crate::test_util::max_abs_diff(gw.get(x).unwrap(), gp.get(x).unwrap());
+                let d = crate::testing::max_abs_diff(gw.get(x).unwrap(), gp.get(x).unwrap());
                 assert!(d < 1e-4, "{window:?}: gradient differs by {d}");
             }
         }

@@ -78,6 +78,6 @@ mod tests {
         // Enough rows for several parallel blocks, and a row count that does not fill the last.
         let x = Tensor::randn(0f32, 1.0, (3, 701, 96), &dev).unwrap();
         let b = Tensor::randn(0f32, 1.0, 96, &dev).unwrap();
-        crate::test_util::assert_op2_matches(&x, &b, add_bias, |x, b| x.broadcast_add(b), 1e-3);
+        crate::testing::assert_op2_matches(&x, &b, add_bias, |x, b| x.broadcast_add(b), 1e-3);
     }
 }

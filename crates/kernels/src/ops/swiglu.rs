@@ -108,6 +108,6 @@ mod tests {
         let dev = Device::Cpu;
         let g = Tensor::randn(0f32, 2.0, (4, 70_000), &dev).unwrap();
         let u = Tensor::randn(0f32, 1.0, (4, 70_000), &dev).unwrap();
-        crate::test_util::assert_op2_matches(&g, &u, swiglu, swiglu_composite, 1e-4);
+        crate::testing::assert_op2_matches(&g, &u, swiglu, swiglu_composite, 1e-4);
     }
 }

@@ -22,9 +22,9 @@ use crate::ar::decode::ArOptions;
 use crate::arch::Network;
 use crate::checkpoint;
 use crate::config::Config;
-use crate::diffusion::optim::AdamW;
-use crate::diffusion::sampler::{cloud_tensor, sample, SamplerOptions, StepReport};
 use crate::error::{ModelError, Result};
+use crate::train::optim::AdamW;
+use crate::tssr::sampler::{cloud_tensor, sample, SamplerOptions, StepReport};
 
 /// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
 /// the unit frame back onto the input.
@@ -184,7 +184,7 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::init::seeded_network;
+    use crate::nn::init::seeded_network;
     use crate::Config;
 
     fn model() -> Model {

@@ -10,9 +10,9 @@ use tssr_mesh::PointCloud;
 
 use super::noise::kappa;
 use crate::config::Config;
-use crate::encoder::Task;
 use crate::error::{ModelError, Result};
-use crate::network::{LevelInputs, TssrNet};
+use crate::nn::encoder::Task;
+use crate::tssr::network::{LevelInputs, TssrNet};
 
 /// Which sampler.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -260,7 +260,7 @@ pub fn sample(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::init::seeded_network;
+    use crate::nn::init::seeded_network;
     use tssr_mesh::pointcloud::sample_surface;
 
     fn setup() -> (TssrNet, PointCloud) {

@@ -1,0 +1,12 @@
+//! Fused CPU kernels for the tssr networks, each a candle custom op with its own backward pass:
+//! bidirectional and causal attention with local windows ([`attention`], FlashAttention-2 tiles),
+//! and the element-wise chains and the optimiser update that dominate a candle training step on
+//! the CPU ([`ops`]). Every kernel falls back to an equivalent composite of candle ops on other
+//! devices and dtypes; that composite is also its test oracle.
+//!
+//! This crate knows nothing of meshes or of the model: its inputs are tensors and shapes.
+#![warn(missing_docs)]
+
+pub mod attention;
+pub mod ops;
+pub mod testing;

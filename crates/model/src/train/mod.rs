@@ -1,0 +1,6 @@
+//! Training, whichever the network: the run ([`trainer`]), the optimiser, the padded batch and the
+//! losses both networks use.
+
+pub mod batch;
+pub mod optim;
+pub mod trainer;

@@ -1,0 +1,12 @@
+//! The TSSR model (method.md §2–§5): the denoiser network and its position signals, the forward
+//! noise, the losses and the decoupled training step (§4, Algorithm 1), and the sampler (§5).
+
+pub mod losses;
+pub mod network;
+pub mod noise;
+pub mod sampler;
+pub mod signals;
+pub mod train_step;
+
+pub use sampler::{sample, Method, SamplerOptions, StepReport};
+pub use train_step::{train_step, train_step_phased, StepLosses, StepPhases, TrainOptions};
