@@ -5,14 +5,13 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod args;
 mod commands;
 
 /// The system allocator re-faults big tensor buffers on every step; mimalloc keeps them.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-mod input;
-mod model_args;
 mod report;
 
 #[derive(Parser)]

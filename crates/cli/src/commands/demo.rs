@@ -10,7 +10,7 @@ use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
 use tssr_model::eval::{procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
 
-use crate::model_args::{CheckpointArg, SamplerArgs};
+use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
 use crate::report::Report;
 
 #[derive(clap::Args)]

@@ -13,8 +13,8 @@ use tssr_model::eval::{
 use tssr_model::infer::Model;
 use tssr_model::train::trainer::TrainSettings;
 
-use crate::input::Up;
-use crate::model_args::{CheckpointArg, SamplerArgs};
+use crate::args::input::Up;
+use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
 use crate::report::Report;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

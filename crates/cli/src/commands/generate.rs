@@ -13,8 +13,8 @@ use tssr_mesh::{Mesh, PointCloud};
 use tssr_model::arch::Network;
 use tssr_model::infer::Condition;
 
-use crate::input::{MeshInput, Up};
-use crate::model_args::{CheckpointArg, SamplerArgs};
+use crate::args::input::{MeshInput, Up};
+use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
 
 #[derive(clap::Args)]
 pub struct Args {

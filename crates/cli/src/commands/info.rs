@@ -1,9 +1,10 @@
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use tssr_model::checkpoint::describe;
 use tssr_model::params::parameter_counts;
-use tssr_model::Config;
+
+use crate::args::config::resolve_config;
 
 #[derive(clap::Args)]
 #[command(group(clap::ArgGroup::new("what").required(true).args(["config", "checkpoint"])))]
@@ -16,18 +17,6 @@ pub struct Args {
     checkpoint: Option<PathBuf>,
     #[arg(long)]
     json: bool,
-}
-
-/// Resolve `--config NAME|FILE`.
-pub fn resolve_config(spec: &str) -> Result<Config> {
-    if let Some(c) = Config::preset(spec) {
-        return Ok(c);
-    }
-    let path = PathBuf::from(spec);
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!("{spec}: not a preset ({}) and not a readable config file", Config::PRESETS.join(", "))
-    })?;
-    Config::from_str_any(&text).with_context(|| path.display().to_string())
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -3,7 +3,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use tssr_mesh::metrics::{compute, MetricOptions};
 
-use crate::input::MeshInput;
+use crate::args::input::MeshInput;
 
 #[derive(clap::Args)]
 pub struct Args {

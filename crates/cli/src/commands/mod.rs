@@ -1,7 +1,4 @@
 pub mod bench;
-pub mod bench_device;
-pub mod bench_generate;
-pub mod bench_model;
 pub mod demo;
 pub mod detokenize;
 pub mod eval;

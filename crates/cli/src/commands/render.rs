@@ -4,7 +4,7 @@ use anyhow::Result;
 use tssr_mesh::io::read_points;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 
-use crate::input::{points_to_z_up, to_z_up, MeshInput, Up};
+use crate::args::input::{points_to_z_up, to_z_up, MeshInput, Up};
 
 #[derive(clap::Args)]
 pub struct Args {

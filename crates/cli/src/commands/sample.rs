@@ -4,7 +4,7 @@ use anyhow::Result;
 use tssr_mesh::io::write_points;
 use tssr_mesh::pointcloud::{farthest_point_sample, sample_surface};
 
-use crate::input::MeshInput;
+use crate::args::input::MeshInput;
 
 #[derive(clap::Args)]
 pub struct Args {

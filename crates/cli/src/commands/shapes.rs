@@ -3,7 +3,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use tssr_mesh::shapes::{write_dataset, Family, ShapeOptions, Yaw};
 
-use crate::input::Up;
+use crate::args::input::Up;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 enum YawArg {

@@ -3,7 +3,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use tssr_mesh::tokenizer::{text::write_tokens, tokenize, TokenizerOptions, Vocab};
 
-use crate::input::{MeshInput, Up};
+use crate::args::input::{MeshInput, Up};
 
 #[derive(clap::Args)]
 pub struct Args {

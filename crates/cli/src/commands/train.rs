@@ -20,8 +20,8 @@ use tssr_model::train::optim::{AdamWConfig, Cooldown};
 use tssr_model::train::trainer::{TrainSettings, Trainer};
 use tssr_model::tssr::TrainOptions;
 
-use super::info::resolve_config;
-use crate::input::Up;
+use crate::args::config::resolve_config;
+use crate::args::input::Up;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -55,7 +55,7 @@ pub struct Args {
     #[arg(long)]
     minutes: Option<f64>,
     #[command(flatten)]
-    device: crate::model_args::DeviceArg,
+    device: crate::args::checkpoint::DeviceArg,
     #[command(flatten)]
     settings: SettingsArgs,
 }

@@ -14,9 +14,9 @@ use tssr_model::tssr::network::TssrNet;
 use tssr_model::tssr::sampler::{cloud_tensor, sample};
 use tssr_model::tssr::SamplerOptions;
 
-use super::bench::median_s;
-use super::info::resolve_config;
-use crate::model_args::{DeviceArg, BUILTIN_CONFIG};
+use super::util::median_s;
+use crate::args::checkpoint::{DeviceArg, BUILTIN_CONFIG};
+use crate::args::config::resolve_config;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -114,5 +114,5 @@ pub fn run(a: Args) -> Result<()> {
             );
         }
     }
-    super::print_json(&serde_json::Value::Array(rows))
+    crate::commands::print_json(&serde_json::Value::Array(rows))
 }

@@ -7,17 +7,15 @@ use anyhow::Result;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
-use tssr_mesh::pointcloud::sample_surface;
-use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
 use tssr_model::nn::encoder::Task;
 use tssr_model::train::batch::Batch;
 use tssr_model::train::optim::{AdamW, AdamWConfig};
-use tssr_model::tssr::network::{LevelInputs, TssrNet};
+use tssr_model::tssr::network::TssrNet;
 use tssr_model::tssr::{train_step_phased, StepPhases, TrainOptions};
 use tssr_model::{nn::flops, params};
 
-use super::bench::{dense_sphere, median_s, middle, peak_rss_mib};
-use super::info::resolve_config;
+use super::util::{make_batch, median_s, middle, peak_rss_mib, StepInputs};
+use crate::args::config::resolve_config;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -36,7 +34,7 @@ pub struct Args {
     #[arg(long)]
     forward_only: bool,
     #[command(flatten)]
-    device: crate::model_args::DeviceArg,
+    device: crate::args::checkpoint::DeviceArg,
     #[arg(long)]
     json: bool,
 }
@@ -51,49 +49,6 @@ fn matmul_peak(n: usize) -> Result<f64> {
         Ok(())
     })?;
     Ok(2.0 * (n as f64).powi(3) / t / 1e9)
-}
-
-/// `batch` items of exactly `faces` faces (prefixes of a dense sphere's token sequence) with points.
-pub(super) fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize, device: &Device) -> Result<Batch> {
-    let vocab = Vocab::new(cfg.bins)?;
-    let rings = ((faces as f64 / 4.0).sqrt().ceil() as u32 + 2).max(4);
-    let mesh = dense_sphere(rings, 2 * rings, 0.05);
-    let t = tokenize(&mesh, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true })?;
-    anyhow::ensure!(t.tokens.num_faces() >= faces, "bench mesh too small for {faces} faces");
-    let seq = TokenSeq::new(t.tokens.as_slice()[..9 * faces].to_vec())?;
-    let cloud = sample_surface(&mesh, cfg.points, 0)?;
-    let items: Vec<(&TokenSeq, &tssr_mesh::PointCloud)> = (0..batch).map(|_| (&seq, &cloud)).collect();
-    Ok(Batch::new(&items, vocab, device)?)
-}
-
-/// A sampling step's shared inputs for `batch` at t = ½: every other token masked, the level inputs
-/// and the point latents (computed once, used by the sculptor and the refiner pass).
-pub(super) struct StepInputs {
-    t: Tensor,
-    masked: Tensor,
-    levels: LevelInputs,
-    latents: Tensor,
-}
-
-impl StepInputs {
-    pub(super) fn new(net: &TssrNet, batch: &Batch) -> Result<StepInputs> {
-        let dev = net.device().clone();
-        let (b, s) = (batch.b, batch.s);
-        let mask = net.config().bins;
-        let x: Vec<u32> = batch.x1.iter().enumerate().map(|(i, &t)| if i % 2 == 0 { mask } else { t }).collect();
-        Ok(StepInputs {
-            t: Tensor::full(0.5f32, b, &dev)?,
-            masked: Tensor::from_vec(x, (b, s), &dev)?,
-            levels: LevelInputs::new(net.config(), s, batch.valid_mask(&dev)?.as_ref(), &dev)?,
-            latents: net.context.encoder.forward(&batch.points)?,
-        })
-    }
-
-    /// The sculptor's logits `[B, S, V]` on the masked tokens.
-    pub(super) fn sculptor(&self, net: &TssrNet) -> Result<Tensor> {
-        let ctx = net.context_tokens(&self.latents, &self.t, Task::Sculptor)?;
-        Ok(net.forward(&self.masked, &self.levels, &ctx, false)?.logits)
-    }
 }
 
 /// The sampler's work per step, without gradients: encoder, sculptor, argmax fill, refiner with φ.
@@ -169,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
         "matmul_peak_gflops": peak, "runs": runs, "peak_rss_mib": peak_rss_mib(),
     });
     if a.json {
-        return super::print_json(&report);
+        return crate::commands::print_json(&report);
     }
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())

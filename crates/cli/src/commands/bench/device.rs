@@ -12,10 +12,10 @@ use tssr_model::train::batch::Batch;
 use tssr_model::train::optim::{AdamW, AdamWConfig};
 use tssr_model::tssr::{train_step, TrainOptions};
 
-use super::bench::median_s;
-use super::bench_model::{make_batch, StepInputs};
-use super::info::resolve_config;
-use crate::model_args::{DeviceArg, BUILTIN_CONFIG};
+use super::util::median_s;
+use super::util::{make_batch, StepInputs};
+use crate::args::checkpoint::{DeviceArg, BUILTIN_CONFIG};
+use crate::args::config::resolve_config;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -118,5 +118,5 @@ pub fn run(a: Args) -> Result<()> {
         "tokens_per_s": {"cpu": tokens / cpu_s, "device": tokens / dev_s},
         "cpu_threads": rayon::current_num_threads(),
     });
-    super::print_json(&report)
+    crate::commands::print_json(&report)
 }

@@ -1,4 +1,4 @@
-//! `tssr bench ...`: benchmarks whose numbers go into the notes (never timed tests).
+//! `tssr bench mesh`: the geometry pipeline (tokenize, sample, FPS, metrics, reading a folder).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -10,20 +10,10 @@ use tssr_mesh::pointcloud::{farthest_point_sample, sample_surface};
 use tssr_mesh::tokenizer::{tokenize, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::Mesh;
 
-#[derive(clap::Subcommand)]
-pub enum Bench {
-    /// Geometry pipeline: tokenize, sample, FPS, metrics, reading; peak memory.
-    Mesh(MeshArgs),
-    /// The network: forward (sculptor + refiner) and train-step times, GFLOP/s against the matmul peak.
-    Model(super::bench_model::Args),
-    /// Generation cost: hybrid TSSR (T steps) vs the KV-cached AR baseline of matched size, per N.
-    Generate(super::bench_generate::Args),
-    /// A device against the CPU: ops and a forward pass (max abs difference), train-step times.
-    Device(super::bench_device::Args),
-}
+use super::util::{dense_sphere, median_s, peak_rss_mib};
 
 #[derive(clap::Args)]
-pub struct MeshArgs {
+pub struct Args {
     /// Repeats per measurement (the median is reported).
     #[arg(long, default_value_t = 5)]
     repeats: usize,
@@ -34,70 +24,7 @@ pub struct MeshArgs {
     json: bool,
 }
 
-pub fn run(b: Bench) -> Result<()> {
-    match b {
-        Bench::Mesh(a) => mesh(a),
-        Bench::Model(a) => super::bench_model::run(a),
-        Bench::Generate(a) => super::bench_generate::run(a),
-        Bench::Device(a) => super::bench_device::run(a),
-    }
-}
-
-/// Median wall time of `f` over `n` runs (at least one), in seconds; the first error stops it.
-pub fn median_s(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    let t: Vec<f64> = (0..n.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f().map(|()| s.elapsed().as_secs_f64())
-        })
-        .collect::<Result<_>>()?;
-    Ok(middle(t))
-}
-
-/// The middle value of `v` (the upper one of the two for an even count; 0 for none): the median the
-/// benches report.
-pub fn middle(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
-}
-
-/// A UV sphere with `rings × segs` quads (≈ 2·rings·segs faces), radially perturbed by `bump`.
-pub fn dense_sphere(rings: u32, segs: u32, bump: f32) -> Mesh {
-    let mut v = vec![[0.0, 0.0, 1.0]];
-    for r in 1..rings {
-        let th = std::f32::consts::PI * r as f32 / rings as f32;
-        for s in 0..segs {
-            let ph = std::f32::consts::TAU * s as f32 / segs as f32;
-            let rad = 1.0 + bump * (3.0 * th).sin() * (5.0 * ph).cos();
-            v.push([rad * th.sin() * ph.cos(), rad * th.sin() * ph.sin(), rad * th.cos()]);
-        }
-    }
-    v.push([0.0, 0.0, -1.0]);
-    let at = |r: u32, s: u32| 1 + (r - 1) * segs + s % segs;
-    let south = v.len() as u32 - 1;
-    let mut f = Vec::new();
-    for s in 0..segs {
-        f.push([0, at(1, s), at(1, s + 1)]);
-        f.push([south, at(rings - 1, s + 1), at(rings - 1, s)]);
-    }
-    for r in 1..rings - 1 {
-        for s in 0..segs {
-            f.push([at(r, s), at(r + 1, s), at(r + 1, s + 1)]);
-            f.push([at(r, s), at(r + 1, s + 1), at(r, s + 1)]);
-        }
-    }
-    Mesh::new(v, f).expect("finite sphere")
-}
-
-/// Peak resident memory of this process (Linux `VmHWM`), in MiB.
-pub fn peak_rss_mib() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
-}
-
-fn mesh(a: MeshArgs) -> Result<()> {
+pub fn run(a: Args) -> Result<()> {
     let n = a.repeats;
     let sphere = dense_sphere(51, 100, 0.05); // 10,000 faces
     let other = dense_sphere(51, 100, 0.08);
@@ -155,7 +82,7 @@ fn mesh(a: MeshArgs) -> Result<()> {
         "peak_rss_mib": peak_rss_mib(),
     });
     if a.json {
-        return super::print_json(&report);
+        return crate::commands::print_json(&report);
     }
     println!("tokenize  {faces} faces: {:.2} ms ({:.2} M faces/s)", t_tok * 1e3, faces as f64 / t_tok / 1e6);
     println!("sample    {n_pts} points: {:.1} ms ({:.1} M points/s)", t_sample * 1e3, n_pts as f64 / t_sample / 1e6);
