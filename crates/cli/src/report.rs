@@ -10,8 +10,9 @@ use serde::Serialize;
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
+use tssr_mesh::Mesh;
 use tssr_model::eval::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
-use tssr_model::infer::Model;
+use tssr_model::infer::{Condition, Model};
 
 pub struct Report {
     dir: PathBuf,
@@ -63,20 +64,10 @@ impl Report {
             write_mesh(&self.dir.join(format!("{}.obj", row.name)), &generation.mesh)?;
         }
         if self.renders {
-            let gt = condition.frame.mesh_to_unit(&case.mesh)?;
-            let panels = [
-                Panel {
-                    item: Item::Points(&condition.cloud),
-                    caption: format!("input: {} points", condition.cloud.len()),
-                },
-                Panel {
-                    item: Item::Mesh(&generation.unit),
-                    caption: format!("generated: {}/{} faces", row.faces_out, row.faces_asked),
-                },
-                Panel { item: Item::Mesh(&gt), caption: format!("ground truth: {} faces", case.mesh.num_faces()) },
-            ];
-            let opts = RenderOptions { width: 320, height: 320, wireframe: true, views: 2, ..Default::default() };
-            render_panels(&panels, &opts).save_png(&self.dir.join(format!("{}.png", row.name)))?;
+            let generated = format!("generated: {}/{} faces", row.faces_out, row.faces_asked);
+            let reference = Some((&case.mesh, format!("ground truth: {} faces", case.mesh.num_faces())));
+            let png = self.dir.join(format!("{}.png", row.name));
+            render_sheet(&condition, &generation.unit, generated, reference, 320, &png)?;
         }
         self.rows.push(row);
         Ok(self.rows.last().expect("just pushed"))
@@ -141,7 +132,7 @@ fn markdown(label: &str, title: &str, o: &EvalOptions, s: &Summary, rows: &[Row]
         o.sampler.sigma,
         o.sampler.temperature,
         o.sampler.remask_invalid,
-        o.weld,
+        o.sampler.weld,
         o.metric_points
     );
     md.push_str("| method | HD ↓ | CD-L1 ↓ | CD-L2 (×10³) ↓ | NC ↑ | F1 ↑ | median F1 | clean | watertight | empty | s / mesh |\n");
@@ -214,4 +205,29 @@ fn html(title: &str, md: &str, rows: &[Row], renders: bool) -> String {
     }
     h.push_str("</body></html>\n");
     h
+}
+
+/// The sheet of one generation, in the unit frame (z up) where the model's cloud and output live, so
+/// all panels share a camera: input points | generated (`generated`: its caption) | the reference
+/// mesh in the input's frame (the input mesh or the ground truth) with its caption, at `size` px.
+pub fn render_sheet(
+    cond: &Condition,
+    generated_unit: &Mesh,
+    generated: String,
+    reference: Option<(&Mesh, String)>,
+    size: u32,
+    png: &Path,
+) -> Result<()> {
+    let mut panels = vec![
+        Panel { item: Item::Points(&cond.cloud), caption: format!("input: {} points", cond.cloud.len()) },
+        Panel { item: Item::Mesh(generated_unit), caption: generated },
+    ];
+    let unit;
+    if let Some((mesh, caption)) = reference {
+        unit = cond.frame.mesh_to_unit(mesh)?;
+        panels.push(Panel { item: Item::Mesh(&unit), caption });
+    }
+    let opts = RenderOptions { width: size, height: size, wireframe: true, views: 2, ..Default::default() };
+    render_panels(&panels, &opts).save_png(png).with_context(|| format!("{}: cannot write", png.display()))?;
+    Ok(())
 }

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 /// What is wrong with a mesh, a point cloud or a token file.
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
-    #[error("{0}")]
+    /// Reading or writing failed.
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     #[error("not a valid {format} file: {detail}")]
     Parse { format: &'static str, detail: String },
@@ -40,17 +41,19 @@ impl MeshError {
 
     /// Attach the file this error is about.
     pub fn at(self, path: impl AsRef<Path>) -> FileError {
-        FileError { path: path.as_ref().to_path_buf(), source: self }
+        FileError { path: path.as_ref().to_path_buf(), error: self }
     }
 }
 
-/// A [`MeshError`] together with the file it is about.
+/// A [`MeshError`] together with the file it is about. Its message is the whole story
+/// (`path: problem`), so it has no separate source: a chain printer shows it once.
 #[derive(Debug, thiserror::Error)]
-#[error("{}: {source}", path.display())]
+#[error("{}: {error}", path.display())]
 pub struct FileError {
+    /// The file.
     pub path: PathBuf,
-    #[source]
-    pub source: MeshError,
+    /// What is wrong with it.
+    pub error: MeshError,
 }
 
 /// Result of content-level operations.

@@ -16,6 +16,9 @@ const FORMAT_KEY: &str = "format";
 const FORMAT: &str = "tssr-checkpoint-v1";
 const CONFIG_KEY: &str = "config";
 
+/// Name prefix of the optimiser state that a training checkpoint holds beside the weights.
+pub const OPTIMIZER_PREFIX: &str = "optim.";
+
 /// What a checkpoint file holds, read from its header only.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct CheckpointInfo {
@@ -137,17 +140,18 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
     Ok(Loaded { config, varmap, extra, metadata })
 }
 
+/// The model weights of any checkpoint: an inference one, or a training one whose optimiser state
+/// is skipped.
+pub fn load_weights(path: &Path, device: &Device) -> Result<Loaded> {
+    load(path, device, &[OPTIMIZER_PREFIX])
+}
+
 /// The model weights of checkpoint `path` as the start of a new run whose network (`cfg`) may have
 /// parameters the checkpoint lacks (fine-tuning, `tssr train --init-from`): every weight of the
 /// checkpoint must be one of `cfg`'s with the same shape; the names of `cfg`'s weights it lacks are
-/// returned (they are drawn fresh by the caller). Optimiser state (`extra_prefixes`) is dropped.
-pub fn load_for_fine_tuning(
-    path: &Path,
-    cfg: &Config,
-    device: &Device,
-    extra_prefixes: &[&str],
-) -> Result<(VarMap, Vec<String>)> {
-    let loaded = load(path, device, extra_prefixes)?;
+/// returned (they are drawn fresh by the caller). Optimiser state is dropped.
+pub fn load_for_fine_tuning(path: &Path, cfg: &Config, device: &Device) -> Result<(VarMap, Vec<String>)> {
+    let loaded = load_weights(path, device)?;
     let expected = parameter_shapes(cfg)?;
     let tensors = varmap_tensors(&loaded.varmap);
     let mut problems = Vec::new();

@@ -212,6 +212,18 @@ impl Config {
         i % self.condition_interval == 0
     }
 
+    /// Refuse a request for more faces than the model is trained and sampled for (the one place
+    /// this limit is checked).
+    pub fn check_faces(&self, faces: usize) -> Result<()> {
+        if faces > self.max_faces {
+            return Err(ModelError::Input(format!(
+                "{faces} faces asked for; this model is trained for at most {}",
+                self.max_faces
+            )));
+        }
+        Ok(())
+    }
+
     /// Check the invariants the network relies on.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(ModelError::Config(m));

@@ -17,8 +17,9 @@ pub enum ModelError {
     Mesh(#[from] tssr_mesh::MeshError),
     #[error(transparent)]
     File(#[from] tssr_mesh::FileError),
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    /// Reading or writing `path` failed (the message says it all; no separate source).
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 }
 
 pub type Result<T, E = ModelError> = std::result::Result<T, E>;

@@ -157,7 +157,6 @@ pub struct Outcome {
 pub struct EvalOptions {
     pub strategy: FaceStrategy,
     pub sampler: SamplerOptions,
-    pub weld: u32,
     /// Seed of the point clouds, the S2 draws and the metric samples; case `i` uses `derive(seed, ·, i)`.
     pub seed: u64,
     pub metric_points: usize,
@@ -176,7 +175,7 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
     let condition = Condition::from_mesh(&case.mesh, case.up, model.config().points, derive(opts.seed, 2, i))?;
     let sampler = SamplerOptions { seed: derive(opts.sampler.seed, 3, i), ..opts.sampler };
     let start = Instant::now();
-    let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, opts.weld, |_| {})?;
+    let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, |_| {})?;
     let seconds = start.elapsed().as_secs_f64();
     // An output whose faces all have zero area (collinear vertices) has no surface to measure.
     let metrics = if generation.mesh.is_empty() || generation.mesh.total_area() <= 0.0 {
@@ -287,7 +286,6 @@ mod tests {
         let opts = EvalOptions {
             strategy: FaceStrategy::S1,
             sampler: SamplerOptions { steps: 2, ..Default::default() },
-            weld: 1,
             seed: 0,
             metric_points: 500,
         };

@@ -14,6 +14,7 @@ use candle_nn::VarBuilder;
 use rand::seq::index::sample as sample_indices;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tssr_mesh::io::Input;
 use tssr_mesh::pointcloud::sample_surface;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
@@ -23,7 +24,6 @@ use crate::arch::Network;
 use crate::checkpoint;
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::train::optim::AdamW;
 use crate::tssr::sampler::{cloud_tensor, sample, SamplerOptions, StepReport};
 
 /// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
@@ -35,9 +35,17 @@ pub struct Condition {
 }
 
 impl Condition {
+    /// The condition for what an input file held ([`tssr_mesh::io::read_input`]).
+    pub fn from_input(input: &Input, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
+        match input {
+            Input::Mesh(m) => Condition::from_mesh(m, up, points, seed),
+            Input::Points(c) => Condition::from_points(c, up, points, seed),
+        }
+    }
+
     /// Sample `points` area-uniform points (with face normals) from `mesh`, read with up axis `up`.
+    /// An empty or zero-area mesh is refused (by the frame fit and the surface sampler).
     pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
-        mesh.validate(None)?;
         let frame = Frame::fit(mesh, up)?;
         let unit = frame.mesh_to_unit(mesh)?;
         Ok(Condition { cloud: sample_surface(&unit, points, seed)?, frame })
@@ -70,7 +78,7 @@ impl Condition {
         };
         let p = chosen.iter().map(|&i| geom::to32(frame.to_unit(geom::to64(cloud.points()[i])))).collect();
         // The normalisation is a translation and a uniform scale: normals only change axes.
-        let nrm = chosen.iter().map(|&i| geom::to32(up.to_internal(geom::to64(cloud.normals()[i])))).collect();
+        let nrm = chosen.iter().map(|&i| up.to_internal_f32(cloud.normals()[i])).collect();
         Ok(Condition { cloud: PointCloud::new(p, Some(nrm))?, frame })
     }
 }
@@ -105,7 +113,7 @@ impl Model {
     /// Load the weights of a checkpoint (an inference checkpoint or a training one, whose optimiser
     /// state is ignored), checking every name and shape against its config.
     pub fn load(path: &Path, device: &Device) -> Result<Model> {
-        let loaded = checkpoint::load(path, device, &[AdamW::PREFIX])?;
+        let loaded = checkpoint::load_weights(path, device)?;
         let net = Network::new(&loaded.config, VarBuilder::from_varmap(&loaded.varmap, DType::F32, device))?;
         Ok(Model { net, metadata: loaded.metadata })
     }
@@ -131,27 +139,19 @@ impl Model {
 
     /// Check a request before any work: face count within the config's limit.
     pub fn check_faces(&self, faces: FaceCount) -> Result<()> {
-        let max = self.config().max_faces;
-        if faces.get() > max {
-            return Err(ModelError::Input(format!(
-                "{} faces asked for; this model is trained for at most {max}",
-                faces.get()
-            )));
-        }
-        Ok(())
+        self.config().check_faces(faces.get())
     }
 
     /// Algorithm 2 for `faces` faces on `cond` (the AR baseline: decoding until [EOS] or `faces`
-    /// faces, with `opts`' temperature and seed), decoded with vertices welded within `weld` bins.
+    /// faces, with `opts`' temperature and seed), decoded with vertices welded within `opts.weld`
+    /// bins.
     pub fn generate(
         &self,
         cond: &Condition,
         faces: FaceCount,
         opts: &SamplerOptions,
-        weld: u32,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
-        self.check_faces(faces)?;
         let tokens = match &self.net {
             Network::Tssr(net) => sample(net, &cond.cloud, faces, opts, on_step)?,
             Network::Ar(net) => {
@@ -169,7 +169,7 @@ impl Model {
                 tokens
             }
         };
-        let unit = self.decode(tokens.as_slice(), weld);
+        let unit = self.decode(tokens.as_slice(), opts.weld);
         let mesh = cond.frame.mesh_from_unit(&unit)?;
         Ok(Generation { asked: faces, tokens, unit, mesh })
     }
@@ -201,7 +201,7 @@ mod tests {
         let cond = Condition::from_mesh(&input, UpAxis::Y, m.config().points, 1).unwrap();
         assert_eq!(cond.cloud.len(), m.config().points);
         let opts = SamplerOptions { steps: 3, ..Default::default() };
-        let g = m.generate(&cond, FaceCount::new(7).unwrap(), &opts, 1, |_| {}).unwrap();
+        let g = m.generate(&cond, FaceCount::new(7).unwrap(), &opts, |_| {}).unwrap();
         assert_eq!(g.tokens.len(), 63);
         assert_eq!(g.faces_asked(), 7);
         assert!(g.mesh.num_faces() <= 7);
@@ -246,7 +246,7 @@ mod tests {
         let m = model();
         let shape = tssr_mesh::shapes::generate(1, &Default::default()).mesh;
         let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 1).unwrap();
-        let e = m.generate(&cond, FaceCount::new(13).unwrap(), &SamplerOptions::default(), 1, |_| {}).unwrap_err();
+        let e = m.generate(&cond, FaceCount::new(13).unwrap(), &SamplerOptions::default(), |_| {}).unwrap_err();
         assert!(e.to_string().contains("at most 12"), "{e}");
     }
 }

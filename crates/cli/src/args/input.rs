@@ -3,8 +3,9 @@
 use std::path::Path;
 
 use anyhow::Result;
+use tssr_mesh::io::Input;
 use tssr_mesh::tokenizer::UpAxis;
-use tssr_mesh::{io, Mesh, MeshError, PointCloud};
+use tssr_mesh::{io, Mesh, MeshError};
 
 /// Default `--max-faces`: far beyond any artist mesh, small enough to refuse a runaway file.
 pub const DEFAULT_MAX_FACES: usize = 2_000_000;
@@ -39,19 +40,13 @@ impl MeshInput {
         mesh.validate(Some(self.max_faces)).map_err(|e: MeshError| e.at(path))?;
         Ok(mesh)
     }
-}
 
-fn rotate_to_z_up(v: [f32; 3], up: UpAxis) -> [f32; 3] {
-    tssr_mesh::geom::to32(up.to_internal(tssr_mesh::geom::to64(v)))
-}
-
-/// The mesh in the internal z-up frame.
-pub fn to_z_up(mesh: &Mesh, up: UpAxis) -> Result<Mesh> {
-    Ok(mesh.map_vertices(|v| rotate_to_z_up(v, up))?)
-}
-
-/// The point cloud (points and normals) in the internal z-up frame.
-pub fn points_to_z_up(cloud: &PointCloud, up: UpAxis) -> Result<PointCloud> {
-    let rot = |v: &[f32; 3]| rotate_to_z_up(*v, up);
-    Ok(PointCloud::new(cloud.points().iter().map(rot).collect(), Some(cloud.normals().iter().map(rot).collect()))?)
+    /// Read a mesh (validated as by [`MeshInput::read`]) or a point cloud ([`io::read_input`]).
+    pub fn read_input(&self, path: &Path) -> Result<Input> {
+        let input = io::read_input(path)?;
+        if let Input::Mesh(mesh) = &input {
+            mesh.validate(Some(self.max_faces)).map_err(|e: MeshError| e.at(path))?;
+        }
+        Ok(input)
+    }
 }

@@ -36,7 +36,7 @@ pub struct SamplerArgs {
     #[arg(long, default_value_t = 0)]
     pub top_k: usize,
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
+    #[arg(long, default_value_t = SamplerOptions::default().weld, value_parser = clap::value_parser!(u32).range(0..=8))]
     pub weld: u32,
 }
 
@@ -61,6 +61,7 @@ impl SamplerArgs {
             early_stop: self.early_stop,
             top_k: self.top_k,
             seed,
+            weld: self.weld,
         })
     }
 }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
 use tssr_model::eval::{procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
@@ -37,7 +37,6 @@ pub fn run(a: Args) -> Result<()> {
     let opts = EvalOptions {
         strategy: FaceStrategy::S1,
         sampler: a.sampler.options(a.seed)?,
-        weld: a.sampler.weld,
         seed: a.seed,
         metric_points: 10_000,
     };
@@ -45,13 +44,7 @@ pub fn run(a: Args) -> Result<()> {
     let (shapes, _) = trained_distribution(&model);
     let mut cases = procedural_cases(a.shapes, HeldOut::Test { first: 0 }, &shapes)?;
     if a.examples.is_dir() {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&a.examples)
-            .with_context(|| format!("{}: cannot list", a.examples.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e == "obj"))
-            .collect();
-        files.sort();
-        for f in files {
+        for f in tssr_model::data::mesh_files(&a.examples)? {
             let name = f.file_stem().map(|s| s.to_string_lossy().replace("__", "_")).unwrap_or_default();
             cases.push(Case { name, mesh: read_mesh(&f)?, up: UpAxis::Y });
         }

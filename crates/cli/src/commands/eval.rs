@@ -94,13 +94,7 @@ pub fn run(a: Args) -> Result<()> {
     let cases = cases(&a, &model, &shapes, settings.as_ref())?;
     anyhow::ensure!(!cases.is_empty(), "{}: no meshes to evaluate", a.data);
 
-    let opts = EvalOptions {
-        strategy,
-        sampler: opts_sampler,
-        weld: a.sampler.weld,
-        seed: a.seed,
-        metric_points: a.metric_points,
-    };
+    let opts = EvalOptions { strategy, sampler: opts_sampler, seed: a.seed, metric_points: a.metric_points };
     let mut report = Report::new(&a.out, !a.no_renders)?;
     report.evaluate_all(&model, &cases, &opts)?;
     let steps = model.trained_steps().map_or(String::new(), |s| format!(", {s} training steps"));

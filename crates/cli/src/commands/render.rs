@@ -4,7 +4,9 @@ use anyhow::Result;
 use tssr_mesh::io::read_points;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 
-use crate::args::input::{points_to_z_up, to_z_up, MeshInput, Up};
+use tssr_mesh::tokenizer::UpAxis;
+
+use crate::args::input::{MeshInput, Up};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,9 +35,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let mesh = to_z_up(&a.input.read(&a.mesh)?, a.up.into())?;
+    let up = UpAxis::from(a.up);
+    let mesh = up.mesh_to_internal(&a.input.read(&a.mesh)?)?;
     let points = match &a.points {
-        Some(p) => Some(points_to_z_up(&read_points(p)?, a.up.into())?),
+        Some(p) => Some(up.cloud_to_internal(&read_points(p)?)?),
         None => None,
     };
     let mut panels = Vec::new();

@@ -15,13 +15,19 @@ const CHUNK: usize = 1 << 14;
 pub struct AdamWStep {
     /// Gradient scale from global-norm clipping.
     pub clip: f64,
+    /// β₁, the first moment's decay.
     pub beta1: f64,
+    /// β₂, the second moment's decay.
     pub beta2: f64,
-    /// Bias corrections 1 − β₁ᵗ and 1 − β₂ᵗ.
+    /// Bias correction 1 − β₁ᵗ.
     pub bias1: f64,
+    /// Bias correction 1 − β₂ᵗ.
     pub bias2: f64,
+    /// ε in the denominator.
     pub eps: f64,
+    /// The step's learning rate.
     pub lr: f64,
+    /// Decoupled weight decay.
     pub weight_decay: f64,
 }
 

@@ -10,9 +10,13 @@ use super::{contiguous_f32, rows_per_task, uninit_f32};
 /// Host copies of a `[S, hd]` cos/sin table (each angle repeated in both halves).
 #[derive(Clone, Debug)]
 pub struct HostTable {
+    /// cos of each angle, `[len, hd]` row-major.
     pub cos: Arc<Vec<f32>>,
+    /// sin of each angle, `[len, hd]` row-major.
     pub sin: Arc<Vec<f32>>,
+    /// Positions in the table.
     pub len: usize,
+    /// Head size.
     pub hd: usize,
 }
 

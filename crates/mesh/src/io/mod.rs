@@ -30,6 +30,7 @@ use std::path::Path;
 use crate::atomic::write_atomic;
 use crate::error::{FileError, MeshError, Result};
 use crate::mesh::Mesh;
+use crate::pointcloud::PointCloud;
 use crate::triangulate::triangulate_polygon;
 
 pub use points::{read_points, write_points};
@@ -114,6 +115,33 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, FileError> {
     let bytes = std::fs::read(path).map_err(|e| MeshError::Io(e).at(path))?;
     let base_dir = path.parent().map(|d| if d.as_os_str().is_empty() { Path::new(".") } else { d });
     parse_mesh(&bytes, format, base_dir).map_err(|e| e.at(path))
+}
+
+/// What an input file holds: a mesh, or a point cloud.
+#[derive(Clone, Debug)]
+pub enum Input {
+    /// A mesh (as the file has it: not validated, see [`Mesh::validate`]).
+    Mesh(Mesh),
+    /// A point cloud (zero normals where the file has none).
+    Points(PointCloud),
+}
+
+/// Read a mesh or a point cloud, reading and parsing the file once: `.xyz` and `.txt` are points; a
+/// `.ply` is a mesh when it has faces and a point cloud when it has none; every other extension is
+/// a mesh ([`read_mesh`]). Every error names the file.
+pub fn read_input(path: &Path) -> Result<Input, FileError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    match ext.as_str() {
+        "xyz" | "txt" | "ply" => {
+            let bytes = std::fs::read(path).map_err(|e| MeshError::Io(e).at(path))?;
+            let parsed = match ext.as_str() {
+                "ply" => ply::parse_input(&bytes),
+                _ => points::parse_points(&bytes, points::Kind::Xyz).map(Input::Points),
+            };
+            parsed.map_err(|e| e.at(path))
+        }
+        _ => read_mesh(path).map(Input::Mesh),
+    }
 }
 
 /// Parse the bytes of a mesh file of the given format.
@@ -435,10 +463,45 @@ mod tests {
         let missing = dir.path().join("missing.obj");
         let err = read_mesh(&missing).unwrap_err();
         assert!(err.to_string().starts_with(&missing.display().to_string()), "{err}");
-        assert!(matches!(err.source, MeshError::Io(_)));
+        assert!(matches!(err.error, MeshError::Io(_)));
         let only_vertices = dir.path().join("v.obj");
         std::fs::write(&only_vertices, "v 0 0 0\nv 1 0 0\n").unwrap();
-        assert!(matches!(read_mesh(&only_vertices).unwrap_err().source, MeshError::Empty));
+        assert!(matches!(read_mesh(&only_vertices).unwrap_err().error, MeshError::Empty));
+    }
+
+    /// A missing file is said once: the error has no source chain repeating the OS message.
+    #[test]
+    fn a_missing_file_is_said_once() {
+        let missing = std::path::Path::new("no-such-dir/nonexist.obj");
+        let err = read_input(missing).unwrap_err();
+        let mut chain = err.to_string();
+        let mut source = std::error::Error::source(&err);
+        while let Some(s) = source {
+            chain.push_str(&format!(": {s}"));
+            source = s.source();
+        }
+        assert_eq!(chain.matches("no-such-dir/nonexist.obj").count(), 1, "{chain}");
+        assert_eq!(chain.matches("(os error").count(), 1, "{chain}");
+    }
+
+    /// `read_input`: a PLY with faces is a mesh, one without faces a cloud, `.xyz` a cloud.
+    #[test]
+    fn inputs_are_meshes_or_points_by_content() {
+        let dir = tempfile::tempdir().unwrap();
+        let mesh_ply = dir.path().join("m.ply");
+        write_mesh(&mesh_ply, &awkward_mesh()).unwrap();
+        assert!(
+            matches!(read_input(&mesh_ply).unwrap(), Input::Mesh(m) if m.num_faces() == awkward_mesh().num_faces())
+        );
+        let cloud = PointCloud::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], Some(vec![[0.0, 0.0, 1.0]; 2])).unwrap();
+        for name in ["p.ply", "p.xyz"] {
+            let p = dir.path().join(name);
+            write_points(&p, &cloud).unwrap();
+            match read_input(&p).unwrap() {
+                Input::Points(c) => assert_eq!((c.points(), c.normals()), (cloud.points(), cloud.normals()), "{name}"),
+                Input::Mesh(_) => panic!("{name} read as a mesh"),
+            }
+        }
     }
 
     #[test]

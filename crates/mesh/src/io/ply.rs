@@ -329,7 +329,23 @@ pub(super) fn read(bytes: &[u8]) -> Result<PlyData> {
 
 /// Parse a PLY mesh: the `vertex` and `face` elements; polygons are ear-clipped.
 pub(super) fn parse_mesh(bytes: &[u8]) -> Result<Mesh> {
+    mesh_of(read(bytes)?)
+}
+
+/// A PLY file with at least one face is a mesh, one without faces a point cloud.
+pub(super) fn parse_input(bytes: &[u8]) -> Result<super::Input> {
     let data = read(bytes)?;
+    if data.faces.as_ref().is_none_or(|f| f.is_empty()) {
+        if data.vertices.is_empty() {
+            return Err(MeshError::EmptyPoints);
+        }
+        super::check_finite(&data.vertices)?;
+        return Ok(super::Input::Points(crate::pointcloud::PointCloud::new(data.vertices, data.normals)?));
+    }
+    Ok(super::Input::Mesh(mesh_of(data)?))
+}
+
+fn mesh_of(data: PlyData) -> Result<Mesh> {
     super::check_finite(&data.vertices)?;
     let n = data.vertices.len();
     let mut builder = Builder::new(data.vertices);

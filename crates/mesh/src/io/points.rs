@@ -15,13 +15,13 @@ use crate::pointcloud::PointCloud;
 
 /// A point-cloud file kind, by extension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Kind {
+pub(super) enum Kind {
     Ply,
     Xyz,
 }
 
 impl Kind {
-    fn from_path(path: &Path) -> Result<Kind> {
+    pub(super) fn from_path(path: &Path) -> Result<Kind> {
         let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
         match ext.as_str() {
             "ply" => Ok(Kind::Ply),
@@ -42,7 +42,7 @@ pub fn read_points(path: &Path) -> Result<PointCloud, FileError> {
     parse_points(&bytes, kind).map_err(|e| e.at(path))
 }
 
-fn parse_points(bytes: &[u8], kind: Kind) -> Result<PointCloud> {
+pub(super) fn parse_points(bytes: &[u8], kind: Kind) -> Result<PointCloud> {
     let (points, normals) = match kind {
         Kind::Ply => {
             let data = super::ply::read(bytes)?;

@@ -7,6 +7,7 @@
 use crate::error::{MeshError, Result};
 use crate::geom::{self, Aabb, V3};
 use crate::mesh::Mesh;
+use crate::pointcloud::PointCloud;
 
 /// Which input axis points up.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -35,6 +36,20 @@ impl UpAxis {
             UpAxis::Y => [x, z, -y],
             UpAxis::Z => [x, y, z],
         }
+    }
+    /// [`UpAxis::to_internal`] of an f32 point or normal.
+    #[inline]
+    pub fn to_internal_f32(self, v: [f32; 3]) -> [f32; 3] {
+        geom::to32(self.to_internal(geom::to64(v)))
+    }
+    /// The mesh in the internal z-up frame (vertices rotated, nothing else changed).
+    pub fn mesh_to_internal(self, mesh: &Mesh) -> Result<Mesh> {
+        mesh.map_vertices(|v| self.to_internal_f32(v))
+    }
+    /// The point cloud in the internal z-up frame (points and normals rotated).
+    pub fn cloud_to_internal(self, cloud: &PointCloud) -> Result<PointCloud> {
+        let rot = |v: &[f32; 3]| self.to_internal_f32(*v);
+        PointCloud::new(cloud.points().iter().map(rot).collect(), Some(cloud.normals().iter().map(rot).collect()))
     }
 }
 

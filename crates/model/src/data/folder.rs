@@ -64,8 +64,16 @@ impl Split {
     }
 }
 
+/// The mesh files under `dir` (any format [`read_mesh`] reads, sub-folders included), in sorted
+/// path order.
+pub fn mesh_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    walk(dir, &mut files)?;
+    Ok(files)
+}
+
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    let entries = std::fs::read_dir(dir).map_err(|e| ModelError::Io { path: dir.display().to_string(), source: e })?;
+    let entries = std::fs::read_dir(dir).map_err(|e| ModelError::Io { path: dir.display().to_string(), error: e })?;
     let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
     paths.sort();
     for p in paths {
@@ -85,8 +93,7 @@ pub fn scan_folder(dir: &Path, up: UpAxis, vocab: Vocab, max_faces: usize, split
     if !dir.is_dir() {
         return Err(ModelError::Input(format!("{}: not a directory", dir.display())));
     }
-    let mut files = Vec::new();
-    walk(dir, &mut files)?;
+    let files = mesh_files(dir)?;
     let name_of = |p: &Path| {
         p.strip_prefix(dir)
             .unwrap_or(p)
@@ -112,7 +119,7 @@ pub fn scan_folder(dir: &Path, up: UpAxis, vocab: Vocab, max_faces: usize, split
                 Ok(m) => m,
                 Err(e) => return Outcome::Bad(e.to_string()),
             };
-            let z_up = match mesh.map_vertices(|v| tssr_mesh::geom::to32(up.to_internal(tssr_mesh::geom::to64(v)))) {
+            let z_up = match up.mesh_to_internal(&mesh) {
                 Ok(m) => m,
                 Err(e) => return Outcome::Bad(format!("{}: {e}", p.display())),
             };

@@ -11,7 +11,7 @@ mod folder;
 mod stream;
 
 pub use augment::{augment, Augmentation};
-pub use folder::{is_held_out, scan_folder, FolderItem, FolderScan, Split};
+pub use folder::{is_held_out, mesh_files, scan_folder, FolderItem, FolderScan, Split};
 pub use stream::{Curriculum, DataOptions, Dataset, Item, Source};
 
 /// SplitMix64: a well-mixed 64-bit hash of `x`, the seed derivation used throughout the data stream.

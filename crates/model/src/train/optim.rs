@@ -149,7 +149,7 @@ impl AdamW {
     }
 
     /// Name prefix of the optimiser state in a checkpoint.
-    pub const PREFIX: &'static str = "optim.";
+    pub const PREFIX: &'static str = crate::checkpoint::OPTIMIZER_PREFIX;
 
     /// Restore moments and the step count saved by [`AdamW::state_tensors`].
     pub fn load_state(&mut self, tensors: &BTreeMap<String, Tensor>, step: u64) -> Result<()> {

@@ -110,7 +110,7 @@ impl Trainer {
     ) -> Result<(Trainer, Vec<String>)> {
         config.validate()?;
         check_face_limit(&config, &settings)?;
-        let (prefilled, new) = checkpoint::load_for_fine_tuning(init, &config, device, &[AdamW::PREFIX])?;
+        let (prefilled, new) = checkpoint::load_for_fine_tuning(init, &config, device)?;
         let seed = derive(settings.seed, TAG_INIT, 0);
         let (varmap, net) = crate::nn::init::seeded_onto(prefilled, &config, seed, device, Network::new)?;
         Ok((Trainer::assemble(config, settings, varmap, net, device, 0.0)?, new))

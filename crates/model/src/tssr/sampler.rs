@@ -49,7 +49,11 @@ pub struct SamplerOptions {
     pub early_stop: bool,
     /// The AR baseline only: sample among the k most likely classes (0: all).
     pub top_k: usize,
+    /// Seed of the sampler's draws.
     pub seed: u64,
+    /// Weld vertices within this many bins when the tokens are decoded into a mesh (0: the exact
+    /// detokenizer).
+    pub weld: u32,
 }
 
 impl Default for SamplerOptions {
@@ -66,6 +70,7 @@ impl Default for SamplerOptions {
             early_stop: true,
             top_k: 0,
             seed: 0,
+            weld: 1,
         }
     }
 }
@@ -150,13 +155,7 @@ pub fn sample(
     mut on_step: impl FnMut(&StepReport<'_>),
 ) -> Result<TokenSeq> {
     let cfg = net.config();
-    if faces.get() > cfg.max_faces {
-        return Err(ModelError::Input(format!(
-            "{} faces asked for; this model is trained for at most {}",
-            faces.get(),
-            cfg.max_faces
-        )));
-    }
+    cfg.check_faces(faces.get())?;
     if opts.steps == 0 {
         return Err(ModelError::Input("the sampler needs at least 1 step".into()));
     }
@@ -295,6 +294,7 @@ mod tests {
                     early_stop: false,
                     top_k: 0,
                     seed: 2,
+                    weld: 1,
                 };
                 let mut seen = Vec::new();
                 let out =
