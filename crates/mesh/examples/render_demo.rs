@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::render::{render_mesh, render_panels, render_points, Item, Panel, RenderOptions};
 use tssr_mesh::{Mesh, PointCloud};
 
@@ -165,7 +165,7 @@ fn main() {
     save(&render_mesh(&house(true), &four), &dir, "render_house_broken.png", t);
 
     let ico = icosahedron();
-    let pts = sample_surface(&ico, 2048, 7).unwrap();
+    let pts = sample_points(&ico, 2048, 7).unwrap();
     let t = Instant::now();
     save(&render_points(&pts, &RenderOptions::default()), &dir, "render_points.png", t);
     let bare = PointCloud::new(pts.points().to_vec(), None).unwrap();
@@ -174,7 +174,7 @@ fn main() {
 
     let good = house(false);
     let bad = house(true);
-    let house_pts = sample_surface(&good, 4096, 7).unwrap();
+    let house_pts = sample_points(&good, 4096, 7).unwrap();
     let panels = [
         Panel::new(Item::Points(&house_pts), "input points"),
         Panel::new(Item::Mesh(&bad), format!("generated {} faces", bad.num_faces())),

@@ -1,11 +1,12 @@
 //! Geometry for tssr: everything around the network, with no ML dependency.
+#![warn(missing_docs)]
 //!
 //! - [`io`]: read OBJ / PLY / STL / OFF / glTF / GLB (polygons ear-clipped), write OBJ / PLY / GLB.
 //! - [`tokenizer`]: the Meshtron tokenizer of method.md §1 (normalise → quantise → clean → sort → emit).
 //! - [`pointcloud`]: area-uniform surface samples with normals, farthest-point sampling, point IO.
 //! - [`metrics`]: HD, CD-L1, CD-L2, NC, F1 of method.md §6 through a [`bvh`]; the [`topology`] report.
 //! - [`shapes`]: a seeded generator of artist-like low-poly shapes.
-//! - [`render`]: flat-shaded PNG renders and multi-view sheets.
+//! - `render` (default feature `render`): flat-shaded PNG renders, multi-view sheets, line charts.
 
 pub mod error;
 pub mod geom;
@@ -19,6 +20,7 @@ pub use pointcloud::PointCloud;
 pub mod bvh;
 pub mod io;
 pub mod metrics;
+#[cfg(feature = "render")]
 pub mod render;
 pub mod shapes;
 pub mod tokenizer;

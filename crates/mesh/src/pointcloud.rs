@@ -104,7 +104,7 @@ impl<'a> SurfaceSampler<'a> {
 }
 
 /// `n` points drawn uniformly by area on the surface of `mesh`, each with its face normal.
-pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<PointCloud> {
+pub fn sample_points(mesh: &Mesh, n: usize, seed: u64) -> Result<PointCloud> {
     let sampler = SurfaceSampler::new(mesh)?;
     let samples = sampler.sample(n, &mut rng(seed, 0));
     let points = samples.iter().map(|(p, _)| geom::to32(*p)).collect();
@@ -179,26 +179,26 @@ mod tests {
     #[test]
     fn sampling_is_area_uniform_seeded_and_on_surface() {
         let m = two_squares();
-        let pc = sample_surface(&m, 20_000, 3).unwrap();
+        let pc = sample_points(&m, 20_000, 3).unwrap();
         let on_b = pc.points().iter().filter(|p| p[2] == 1.0).count() as f64 / pc.len() as f64;
         assert!((on_b - 0.8).abs() < 0.02, "share on the big square {on_b}");
         assert!(pc.points().iter().all(|p| p[2] == 0.0 || p[2] == 1.0));
         assert!(pc.normals().iter().all(|n| *n == [0., 0., 1.]));
-        assert_eq!(pc, sample_surface(&m, 20_000, 3).unwrap());
-        assert_ne!(pc, sample_surface(&m, 20_000, 4).unwrap());
+        assert_eq!(pc, sample_points(&m, 20_000, 3).unwrap());
+        assert_ne!(pc, sample_points(&m, 20_000, 4).unwrap());
     }
 
     #[test]
     fn sampling_errors() {
-        assert!(matches!(sample_surface(&Mesh::empty(), 10, 0), Err(MeshError::Empty)));
+        assert!(matches!(sample_points(&Mesh::empty(), 10, 0), Err(MeshError::Empty)));
         let flat = Mesh::new(vec![[0.; 3], [1., 0., 0.], [2., 0., 0.]], vec![[0, 1, 2]]).unwrap();
-        assert!(matches!(sample_surface(&flat, 10, 0), Err(MeshError::ZeroArea)));
+        assert!(matches!(sample_points(&flat, 10, 0), Err(MeshError::ZeroArea)));
     }
 
     #[test]
     fn fps_spreads_points() {
         let m = two_squares();
-        let pc = sample_surface(&m, 5000, 1).unwrap();
+        let pc = sample_points(&m, 5000, 1).unwrap();
         let sub = farthest_point_sample(&pc, 64, 0);
         assert_eq!(sub.len(), 64);
         // The minimum pairwise distance of FPS points beats that of the first 64 random samples.

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use rayon::prelude::*;
 use tssr_mesh::metrics::{compute, MetricOptions};
-use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, tokenize, DecodeOptions, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::topology::topology;
 
@@ -55,7 +55,7 @@ fn every_developer_mesh_goes_through_the_pipeline() {
                         return Err("bad shared-vertex group offsets".into());
                     }
                 }
-                let cloud = sample_surface(&mesh, 2048, i as u64).map_err(|e| e.to_string())?;
+                let cloud = sample_points(&mesh, 2048, i as u64).map_err(|e| e.to_string())?;
                 if cloud.len() != 2048 || !cloud.has_normals() {
                     return Err("sampling gave the wrong count or no normals".into());
                 }

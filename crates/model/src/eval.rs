@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tssr_mesh::metrics::{compute, MetricOptions, Metrics};
-use tssr_mesh::shapes::{try_generate, ShapeOptions};
+use tssr_mesh::shapes::{try_procedural, ShapeOptions};
 use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
@@ -98,7 +98,7 @@ pub fn procedural_cases(n: usize, which: HeldOut, shapes: &ShapeOptions) -> Resu
                 HeldOut::Test { first } => (test_seed(first + i), format!("shape{:03}", first + i)),
                 HeldOut::Validation => (validation_seed(i), format!("val{i:03}")),
             };
-            let s = try_generate(seed, shapes)?;
+            let s = try_procedural(seed, shapes)?;
             Ok(Case { name: format!("{name}_{}", s.family.name()), mesh: s.mesh, up: UpAxis::Z })
         })
         .collect()

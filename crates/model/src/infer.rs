@@ -15,16 +15,15 @@ use rand::seq::index::sample as sample_indices;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::io::Input;
-use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
 
-use crate::ar::decode::ArOptions;
 use crate::arch::Network;
 use crate::checkpoint;
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::tssr::sampler::{cloud_tensor, sample, SamplerOptions, StepReport};
+use crate::tssr::sampler::{SamplerOptions, StepReport};
 
 /// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
 /// the unit frame back onto the input.
@@ -48,7 +47,7 @@ impl Condition {
     pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
         let frame = Frame::fit(mesh, up)?;
         let unit = frame.mesh_to_unit(mesh)?;
-        Ok(Condition { cloud: sample_surface(&unit, points, seed)?, frame })
+        Ok(Condition { cloud: sample_points(&unit, points, seed)?, frame })
     }
 
     /// Use a point cloud with normals (read with up axis `up`), normalised like a mesh's bounding box
@@ -152,23 +151,8 @@ impl Model {
         opts: &SamplerOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
-        let tokens = match &self.net {
-            Network::Tssr(net) => sample(net, &cond.cloud, faces, opts, on_step)?,
-            Network::Ar(net) => {
-                let mut on_step = on_step;
-                let points = cloud_tensor(self.config(), &cond.cloud, net.device())?;
-                let ar = ArOptions {
-                    max_faces: faces.get(),
-                    min_faces: 0,
-                    temperature: opts.temperature,
-                    top_k: opts.top_k,
-                    seed: opts.seed,
-                };
-                let tokens = crate::ar::decode::generate(net, &points, &ar, |_| {})?;
-                on_step(&StepReport { step: 0, steps: 1, tokens: tokens.as_slice(), masked: 0 });
-                tokens
-            }
-        };
+        self.check_faces(faces)?;
+        let tokens = self.net.sample_tokens(&cond.cloud, faces, opts, on_step)?;
         let unit = self.decode(tokens.as_slice(), opts.weld);
         let mesh = cond.frame.mesh_from_unit(&unit)?;
         Ok(Generation { asked: faces, tokens, unit, mesh })
@@ -196,7 +180,7 @@ mod tests {
     fn a_mesh_input_gives_exactly_n_faces_mapped_back_to_its_frame() {
         let m = model();
         // A box far from the origin, y up, 10 units tall: the output must land on it.
-        let shape = tssr_mesh::shapes::generate(4, &Default::default()).mesh;
+        let shape = tssr_mesh::shapes::procedural(4, &Default::default()).mesh;
         let input = shape.map_vertices(|[x, y, z]| [100.0 + 10.0 * x, 10.0 * z - 50.0, 10.0 * y]).unwrap();
         let cond = Condition::from_mesh(&input, UpAxis::Y, m.config().points, 1).unwrap();
         assert_eq!(cond.cloud.len(), m.config().points);
@@ -220,9 +204,9 @@ mod tests {
     fn point_inputs_are_resampled_to_the_model_size_and_need_normals() {
         let m = model();
         let p = m.config().points;
-        let shape = tssr_mesh::shapes::generate(2, &Default::default()).mesh;
+        let shape = tssr_mesh::shapes::procedural(2, &Default::default()).mesh;
         for n in [p / 3, p * 3] {
-            let cloud = sample_surface(&shape, n, 9).unwrap();
+            let cloud = sample_points(&shape, n, 9).unwrap();
             let cond = Condition::from_points(&cloud, UpAxis::Z, p, 0).unwrap();
             assert_eq!(cond.cloud.len(), p);
             let b = tssr_mesh::geom::Aabb::from_points(cond.cloud.points().iter().map(|&q| geom::to64(q)));
@@ -244,7 +228,7 @@ mod tests {
     #[test]
     fn too_many_faces_is_refused_before_sampling() {
         let m = model();
-        let shape = tssr_mesh::shapes::generate(1, &Default::default()).mesh;
+        let shape = tssr_mesh::shapes::procedural(1, &Default::default()).mesh;
         let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 1).unwrap();
         let e = m.generate(&cond, FaceCount::new(13).unwrap(), &SamplerOptions::default(), |_| {}).unwrap_err();
         assert!(e.to_string().contains("at most 12"), "{e}");

@@ -1,4 +1,5 @@
 //! The TSSR model (method.md): the networks (the TSSR hourglass denoiser and the autoregressive
+#![warn(missing_docs)]
 //! baseline), their training, inference and evaluation, on candle with fused CPU kernels.
 
 pub mod ar;

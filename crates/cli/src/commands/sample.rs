@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use tssr_mesh::io::write_points;
-use tssr_mesh::pointcloud::{farthest_point_sample, sample_surface};
+use tssr_mesh::pointcloud::{farthest_point_sample, sample_points};
 
 use crate::args::input::MeshInput;
 
@@ -32,10 +32,10 @@ pub fn run(a: Args) -> Result<()> {
     anyhow::ensure!(a.points > 0, "--points must be at least 1");
     let mesh = a.input.read(&a.mesh)?;
     let cloud = if a.fps {
-        let dense = sample_surface(&mesh, a.points * a.oversample as usize, a.seed).map_err(|e| e.at(&a.mesh))?;
+        let dense = sample_points(&mesh, a.points * a.oversample as usize, a.seed).map_err(|e| e.at(&a.mesh))?;
         farthest_point_sample(&dense, a.points, a.seed)
     } else {
-        sample_surface(&mesh, a.points, a.seed).map_err(|e| e.at(&a.mesh))?
+        sample_points(&mesh, a.points, a.seed).map_err(|e| e.at(&a.mesh))?
     };
     write_points(&a.out, &cloud)?;
     eprintln!("{}: {} points → {}", a.mesh.display(), cloud.len(), a.out.display());

@@ -180,7 +180,7 @@ impl SettingsArgs {
         config.position_signals |= self.position_signals;
         let config = match self.model.unwrap_or_default() {
             ModelKind::Tssr => config,
-            ModelKind::Ar => tssr_model::ar::matched_config(&config)?,
+            ModelKind::Ar => tssr_model::arch::matched_config(&config)?,
         };
         let d = TrainSettings::default();
         let mut data = DataOptions {
@@ -486,7 +486,7 @@ pub fn run(a: Args) -> Result<()> {
             ..Default::default()
         };
         if a.val_every > 0 && step % a.val_every == 0 {
-            let v = trainer.validate()?;
+            let v = trainer.validation()?;
             line.val_mask_loss = Some(v.mask_loss);
             line.val_masked_accuracy = Some(v.masked_accuracy);
         }

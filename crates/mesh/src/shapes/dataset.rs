@@ -6,7 +6,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{try_generate, Shape, ShapeOptions};
+use super::{try_procedural, Shape, ShapeOptions};
 use crate::atomic::write_atomic;
 use crate::error::{AtPath, FileError};
 use crate::mesh::Mesh;
@@ -16,7 +16,7 @@ use crate::mesh::Mesh;
 ///
 /// Multiplying by the odd 64-bit golden-ratio constant spreads neighbouring dataset seeds far apart,
 /// so datasets 0, 1, 2, … do not share shapes (dataset 0 uses seeds 0, 1, 2, …; dataset 1 starts at
-/// 0x9E37_79B9_7F4A_7C15). `generate(dataset_seed(seed, i), opts)` reproduces file `i`.
+/// 0x9E37_79B9_7F4A_7C15). `procedural(dataset_seed(seed, i), opts)` reproduces file `i`.
 pub fn dataset_seed(seed: u64, index: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index as u64
 }
@@ -40,7 +40,7 @@ pub struct Manifest {
 pub struct ManifestEntry {
     /// The file name, e.g. `shape_00042.obj`.
     pub name: String,
-    /// The seed [`generate`] was called with (see [`dataset_seed`]).
+    /// The seed [`procedural`] was called with (see [`dataset_seed`]).
     pub seed: u64,
     /// The family name.
     pub family: String,
@@ -52,7 +52,7 @@ pub struct ManifestEntry {
 
 /// Write `count` shapes into `dir` (created if missing) as `shape_00000.obj`, `shape_00001.obj`, … and
 /// a `manifest.json` describing each, every file written atomically. Shape `i` is
-/// `generate(dataset_seed(seed, i), opts)`.
+/// `procedural(dataset_seed(seed, i), opts)`.
 ///
 /// With `up_y` the files are y-up: `(x, y, z) → (x, z, −y)`, the inverse of the tokenizer's y-up to
 /// z-up map `(x, y, z) → (x, −z, y)`.
@@ -70,7 +70,7 @@ pub fn write_dataset(
         .into_par_iter()
         .map(|i| {
             let shape_seed = dataset_seed(seed, i);
-            let shape = try_generate(shape_seed, opts).at(dir)?;
+            let shape = try_procedural(shape_seed, opts).at(dir)?;
             let name = format!("shape_{i:0width$}.obj");
             let path = dir.join(&name);
             write_atomic(&path, |w| write_obj(w, &shape, shape_seed, up_y)).at(&path)?;
@@ -124,7 +124,7 @@ fn write_mesh(w: &mut dyn Write, mesh: &Mesh, up_y: bool) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::shapes::{generate, Family};
+    use crate::shapes::{procedural, Family};
 
     /// A minimal OBJ reader for the files above.
     fn read_obj(text: &str) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
@@ -153,7 +153,7 @@ mod tests {
         for (i, e) in m.shapes.iter().enumerate() {
             assert_eq!(e.name, format!("shape_{i:05}.obj"));
             assert_eq!(e.seed, dataset_seed(7, i));
-            let shape = generate(e.seed, &opts);
+            let shape = procedural(e.seed, &opts);
             assert_eq!(e.family, shape.family.name());
             assert_eq!(e.faces, shape.mesh.num_faces());
             let (v, f) = read_obj(&std::fs::read_to_string(dir.path().join(&e.name)).unwrap());
@@ -171,7 +171,7 @@ mod tests {
         let m = write_dataset(dir.path(), 2, 3, &opts, true).unwrap();
         assert_eq!(m.up_axis, "y");
         for e in &m.shapes {
-            let shape = generate(e.seed, &opts);
+            let shape = procedural(e.seed, &opts);
             let (v, f) = read_obj(&std::fs::read_to_string(dir.path().join(&e.name)).unwrap());
             assert_eq!(f, shape.mesh.faces());
             // The tokenizer's y-up → z-up map (x, y, z) → (x, −z, y) restores the generated mesh.

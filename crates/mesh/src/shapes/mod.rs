@@ -1,7 +1,7 @@
 //! A seeded generator of artist-like low-poly meshes, so the project can train and test without any
 //! mesh files.
 //!
-//! [`generate`] turns a seed into a [`Shape`]: a family, a triangle [`Mesh`] and the parameters it drew.
+//! [`procedural`] turns a seed into a [`Shape`]: a family, a triangle [`Mesh`] and the parameters it drew.
 //! [`write_dataset`] writes many of them as OBJ files with a `manifest.json`.
 //!
 //! # Conventions
@@ -21,7 +21,7 @@
 //!   multiple of 90° (exactly, so axis-aligned shapes stay axis-aligned) or by any angle.
 //! * **Determinism.** The same seed and options give the identical mesh, bit for bit, on every
 //!   platform: all randomness comes from one `ChaCha8Rng::seed_from_u64(seed)`.
-//! * **Datasets.** Shape `i` of a dataset with seed `s` is `generate(dataset_seed(s, i), opts)`, with
+//! * **Datasets.** Shape `i` of a dataset with seed `s` is `procedural(dataset_seed(s, i), opts)`, with
 //!   `dataset_seed(s, i) = s.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i`, so datasets with different
 //!   seeds do not overlap.
 //! * **Face budget.** A draw whose face count falls outside
@@ -350,7 +350,7 @@ impl FromStr for Yaw {
     }
 }
 
-/// What [`generate`] may produce.
+/// What [`procedural`] may produce.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ShapeOptions {
     /// The families to draw from, uniformly; empty means all of [`Family::ALL`].
@@ -421,15 +421,15 @@ const FAMILY_ROUNDS: usize = 256;
 ///
 /// # Panics
 ///
-/// Where [`try_generate`] errs: invalid options, or a face budget no draw meets.
-pub fn generate(seed: u64, opts: &ShapeOptions) -> Shape {
-    try_generate(seed, opts).unwrap_or_else(|e| panic!("{e}"))
+/// Where [`try_procedural`] errs: invalid options, or a face budget no draw meets.
+pub fn procedural(seed: u64, opts: &ShapeOptions) -> Shape {
+    try_procedural(seed, opts).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Generate the shape of `seed`, or say why the options cannot produce one: invalid options (see
 /// [`ShapeOptions::validate`]), or a face budget so narrow that no draw meets it after many tries
 /// (e.g. a window that contains only odd counts: a closed triangle mesh has an even number of faces).
-pub fn try_generate(seed: u64, opts: &ShapeOptions) -> Result<Shape, MeshError> {
+pub fn try_procedural(seed: u64, opts: &ShapeOptions) -> Result<Shape, MeshError> {
     opts.validate()?;
     let families = opts.eligible();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

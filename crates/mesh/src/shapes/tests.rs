@@ -119,7 +119,7 @@ fn check(shape: &Shape, opts: &ShapeOptions) -> Result<(), String> {
 
 #[track_caller]
 fn assert_clean(seed: u64, opts: &ShapeOptions) -> Shape {
-    let shape = generate(seed, opts);
+    let shape = procedural(seed, opts);
     if let Err(e) = check(&shape, opts) {
         panic!("{} seed {seed}: {e}\nparams: {}", shape.family, shape.params);
     }
@@ -145,18 +145,18 @@ fn generation_is_deterministic() {
     for family in Family::ALL {
         let opts = only(family, Yaw::Free);
         for seed in [0, 1, 99, u64::MAX] {
-            assert_eq!(generate(seed, &opts), generate(seed, &opts), "{family} seed {seed}");
+            assert_eq!(procedural(seed, &opts), procedural(seed, &opts), "{family} seed {seed}");
         }
     }
     let opts = ShapeOptions::default();
-    assert_eq!(generate(12345, &opts), generate(12345, &opts));
+    assert_eq!(procedural(12345, &opts), procedural(12345, &opts));
 }
 
 #[test]
 fn different_seeds_give_different_meshes() {
     for family in Family::ALL {
         let opts = only(family, Yaw::None);
-        let meshes: Vec<Mesh> = (0..20).map(|s| generate(s, &opts).mesh).collect();
+        let meshes: Vec<Mesh> = (0..20).map(|s| procedural(s, &opts).mesh).collect();
         for i in 0..meshes.len() {
             for j in i + 1..meshes.len() {
                 assert_ne!(meshes[i], meshes[j], "{family}: seeds {i} and {j} give the same mesh");
@@ -198,14 +198,14 @@ fn quarter_yaw_keeps_boxes_axis_aligned() {
 fn free_yaw_turns_shapes() {
     let turned = (0..20)
         .filter(|&seed| {
-            let m = generate(seed, &only(Family::Box, Yaw::Free)).mesh;
+            let m = procedural(seed, &only(Family::Box, Yaw::Free)).mesh;
             let b = m.bbox();
             m.vertices().iter().any(|v| v[0] as f64 != b.min[0] && v[0] as f64 != b.max[0])
         })
         .count();
     assert!(turned >= 18, "only {turned} of 20 freely yawed boxes are turned");
     // Without yaw, a box is exactly as drawn.
-    let shape = generate(3, &only(Family::Box, Yaw::None));
+    let shape = procedural(3, &only(Family::Box, Yaw::None));
     let e = shape.mesh.bbox().extent();
     assert!((e[0] - shape.params["width"].as_f64().unwrap()).abs() < 1e-3 * e[0]);
     assert_eq!(shape.params["yaw_deg"], 0.0);
@@ -245,15 +245,15 @@ fn invalid_options_are_rejected() {
 #[test]
 #[should_panic(expected = "min_faces 10 is greater than max_faces 5")]
 fn generate_panics_on_invalid_options() {
-    generate(0, &ShapeOptions { min_faces: 10, max_faces: 5, ..ShapeOptions::default() });
+    procedural(0, &ShapeOptions { min_faces: 10, max_faces: 5, ..ShapeOptions::default() });
 }
 
 #[test]
 fn try_generate_explains_impossible_budgets() {
-    let e = try_generate(0, &ShapeOptions { min_faces: 10, max_faces: 5, ..ShapeOptions::default() }).unwrap_err();
+    let e = try_procedural(0, &ShapeOptions { min_faces: 10, max_faces: 5, ..ShapeOptions::default() }).unwrap_err();
     assert!(e.to_string().contains("greater than"), "{e}");
     // Closed triangle meshes have an even face count: a window holding only 13 cannot be met.
-    let e = try_generate(0, &ShapeOptions { min_faces: 13, max_faces: 13, ..ShapeOptions::default() }).unwrap_err();
+    let e = try_procedural(0, &ShapeOptions { min_faces: 13, max_faces: 13, ..ShapeOptions::default() }).unwrap_err();
     assert!(e.to_string().contains("too narrow"), "{e}");
 }
 
@@ -295,7 +295,7 @@ fn face_count_table() {
     println!("{:<12} {:>5} {:>5} {:>7} {:>5} {:>9}", "family", "min", "max", "mean", "parts", "declared");
     for family in Family::ALL {
         let opts = only(family, Yaw::Free);
-        let shapes: Vec<Shape> = (0..seeds).map(|s| generate(s, &opts)).collect();
+        let shapes: Vec<Shape> = (0..seeds).map(|s| procedural(s, &opts)).collect();
         let faces: Vec<usize> = shapes.iter().map(|s| s.mesh.num_faces()).collect();
         let parts: Vec<u64> = shapes.iter().map(|s| s.params["parts"].as_u64().unwrap()).collect();
         let (lo, hi) = family.face_range();
@@ -322,7 +322,7 @@ proptest! {
     fn any_seed_gives_a_clean_shape(seed in any::<u64>(), yaw in 0u8..3) {
         let yaw = [Yaw::None, Yaw::Quarter, Yaw::Free][yaw as usize];
         let opts = ShapeOptions { yaw, ..ShapeOptions::default() };
-        let shape = generate(seed, &opts);
+        let shape = procedural(seed, &opts);
         prop_assert!(check(&shape, &opts).is_ok(), "{} seed {seed}: {:?}", shape.family, check(&shape, &opts));
     }
 }
@@ -335,7 +335,7 @@ fn stress_many_seeds() {
     for family in Family::ALL {
         let opts = only(family, Yaw::Free);
         for seed in 0..3000 {
-            let shape = generate(seed, &opts);
+            let shape = procedural(seed, &opts);
             if let Err(e) = check(&shape, &opts) {
                 failures.push(format!("{family} seed {seed}: {e}"));
             }

@@ -1,15 +1,15 @@
 //! The Meshtron tokenizer (method.md §1), as a pipeline of named stages:
 //! [`frame`] (up axis, normalise) → quantise ([`Vocab`]) → clean on the grid → sort → emit ([`encode`]),
-//! and back ([`decode`]). [`TokenSeq`] is always a whole number of faces.
+//! and back ([`detokenize`]). [`TokenSeq`] is always a whole number of faces.
 
-pub mod decode;
+pub mod detokenize;
 pub mod encode;
 pub mod frame;
 pub mod seq;
 pub mod text;
 pub mod vocab;
 
-pub use decode::{detokenize, DecodeOptions};
+pub use detokenize::{detokenize, DecodeOptions};
 pub use encode::{tokenize, CleanReport, Tokenized, TokenizerOptions};
 pub use frame::{Frame, Normalization, UpAxis};
 pub use seq::{FaceCount, SharedVertexGroups, TokenPos, TokenSeq, TOKENS_PER_FACE};

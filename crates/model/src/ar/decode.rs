@@ -79,7 +79,7 @@ fn pick(row: &[f32], temperature: f64, top_k: usize, rng: &mut ChaCha8Rng) -> u3
 
 /// Sample a mesh for the point cloud `points` `[1, P, 6]`: coordinate tokens, a whole number of
 /// faces (a face cut off by the limit is never returned). `on_face` sees the face count as it grows.
-pub fn generate(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl FnMut(usize)) -> Result<TokenSeq> {
+pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl FnMut(usize)) -> Result<TokenSeq> {
     let cfg = net.config();
     if opts.max_faces == 0 || opts.max_faces > cfg.max_faces || opts.min_faces > opts.max_faces {
         return Err(ModelError::Input(format!(
@@ -157,11 +157,11 @@ mod tests {
         let cfg = net.config().clone();
         let points = Tensor::randn(0f32, 1.0, (1, cfg.points, 6), &Device::Cpu).unwrap();
         let opts = ArOptions { max_faces: 4, min_faces: 4, temperature: 1.0, top_k: 0, seed: 3 };
-        let toks = generate(&net, &points, &opts, |_| {}).unwrap();
+        let toks = decode(&net, &points, &opts, |_| {}).unwrap();
         assert_eq!(toks.len(), 36, "min = max faces: exactly 4 faces");
         // Recompute the logits of every step with the full causal pass; each sampled token must be
         // possible (finite) and the greedy variant must reproduce the full pass's argmax.
-        let greedy = generate(&net, &points, &ArOptions { temperature: 0.0, ..opts }, |_| {}).unwrap();
+        let greedy = decode(&net, &points, &ArOptions { temperature: 0.0, ..opts }, |_| {}).unwrap();
         let vocab = Vocab::new(cfg.bins).unwrap();
         let ids: Vec<u32> = std::iter::once(vocab.bos()).chain(greedy.as_slice().iter().copied()).collect();
         let lat = net.encoder.forward(&points).unwrap();
@@ -185,17 +185,17 @@ mod tests {
         let points = Tensor::randn(0f32, 1.0, (1, net.config().points, 6), &Device::Cpu).unwrap();
         let mut faces = Vec::new();
         let opts = ArOptions { max_faces: 3, min_faces: 0, temperature: 1.0, top_k: 5, seed: 1 };
-        let t = generate(&net, &points, &opts, |f| faces.push(f)).unwrap();
+        let t = decode(&net, &points, &opts, |f| faces.push(f)).unwrap();
         assert!(t.len() % 9 == 0 && t.len() <= 27);
         assert_eq!(faces, (1..=t.len() / 9).collect::<Vec<_>>());
-        assert_eq!(t, generate(&net, &points, &opts, |_| {}).unwrap(), "seeded");
+        assert_eq!(t, decode(&net, &points, &opts, |_| {}).unwrap(), "seeded");
         for bad in [
             ArOptions { max_faces: 0, ..opts },
             ArOptions { max_faces: 7, ..opts },
             ArOptions { min_faces: 4, ..opts },
             ArOptions { temperature: f64::NAN, ..opts },
         ] {
-            assert!(generate(&net, &points, &bad, |_| {}).is_err(), "{bad:?}");
+            assert!(decode(&net, &points, &bad, |_| {}).is_err(), "{bad:?}");
         }
     }
 

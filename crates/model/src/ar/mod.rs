@@ -4,4 +4,4 @@ pub mod decode;
 pub mod network;
 pub mod train;
 
-pub use network::{matched_config, ArNet};
+pub use network::ArNet;

@@ -6,7 +6,7 @@
 //! Input position i holds [BOS] (i = 0) or the GT token i − 1 and predicts token i: one of the V
 //! coordinate bins, or [EOS] (class V) once the mesh is complete. Positions carry 1-D RoPE and a
 //! learned slot embedding of i mod 9 (which coordinate of which corner comes next), the coordinate-type
-//! embedding of AR mesh models. [`matched_config`] sizes the decoder to the TSSR config it is
+//! embedding of AR mesh models. [`crate::arch::matched_config`] sizes the decoder to the TSSR config it is
 //! compared with, within 10 % of its parameters.
 
 use candle_core::{Device, Module, Tensor};
@@ -18,7 +18,6 @@ use crate::nn::block::{Attention, Side};
 use crate::nn::encoder::PointEncoder;
 use crate::nn::layers::{Linear, RmsNorm, SwiGlu};
 use crate::nn::rope::{Level, RopeTable};
-use crate::params::parameter_counts;
 use tssr_kernels::attention::Window;
 
 /// Slots of the learned position-in-face embedding.
@@ -132,30 +131,6 @@ impl ArNet {
     }
 }
 
-/// The AR config matched to `tssr`: same width, heads, vocabulary, point encoder and face limit, and
-/// the number of decoder layers whose parameter count is nearest to the TSSR network's.
-pub fn matched_config(tssr: &Config) -> Result<Config> {
-    let target = parameter_counts(&Config { arch: Arch::Tssr, ..tssr.clone() })?["total"] as i64;
-    let with = |layers| Config {
-        name: format!("{}-ar", tssr.name),
-        arch: Arch::Ar { layers },
-        position_signals: false,
-        ..tssr.clone()
-    };
-    let count = |layers| -> Result<i64> { Ok(parameter_counts(&with(layers))?["total"] as i64) };
-    let mut best = (i64::MAX, 1);
-    for layers in 1..=256 {
-        let diff = count(layers)? - target;
-        if diff.abs() < best.0 {
-            best = (diff.abs(), layers);
-        }
-        if diff > 0 {
-            break;
-        }
-    }
-    Ok(with(best.1))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,17 +138,6 @@ mod tests {
 
     fn micro_ar() -> Config {
         Config { arch: Arch::Ar { layers: 2 }, max_faces: 12, ..Config::micro() }
-    }
-
-    #[test]
-    fn matched_configs_are_within_ten_percent() {
-        for cfg in [Config::tiny(), Config::small(), Config { bins: 64, ..Config::tiny() }] {
-            let ar = matched_config(&cfg).unwrap();
-            let (a, t) = (parameter_counts(&ar).unwrap()["total"], parameter_counts(&cfg).unwrap()["total"]);
-            let rel = (a as f64 - t as f64).abs() / t as f64;
-            assert!(rel < 0.10, "{}: AR {a} vs TSSR {t} ({:.1} %)", cfg.name, 100.0 * rel);
-            assert!(matches!(ar.arch, Arch::Ar { layers } if layers > 1));
-        }
     }
 
     /// A later token never changes an earlier position's logits (the decoder is causal).

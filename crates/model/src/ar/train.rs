@@ -4,12 +4,12 @@
 use candle_core::{Device, Tensor};
 use tssr_mesh::tokenizer::Vocab;
 
-use super::ArNet;
+use super::network::ArNet;
+use crate::data::Item;
 use crate::error::Result;
 use crate::train::batch::Batch;
+use crate::train::loss::{mask_f32, weighted_cross_entropy, StepLosses, Validation};
 use crate::train::optim::AdamW;
-use crate::tssr::losses::{mask_f32, weighted_cross_entropy};
-use crate::tssr::StepLosses;
 
 /// Teacher-forcing inputs and targets of a batch, `S + 1` positions per item: input [BOS] then the
 /// GT tokens (then [PAD]); target the GT tokens, then [EOS] (class V), then nothing (weight 0).
@@ -74,6 +74,15 @@ pub fn step(net: &ArNet, batch: &Batch, opt: &mut AdamW) -> Result<StepLosses> {
         tokens: batch.real_tokens(),
         ..Default::default()
     })
+}
+
+/// Held-out validation: the next-token CE and accuracy over `items`, one batch each.
+pub fn validation(net: &ArNet, items: &[Item], device: &Device) -> Result<Validation> {
+    let vocab = Vocab::new(net.config().bins)?;
+    let batches =
+        items.iter().map(|i| Batch::new(&[(&i.tokens, &i.cloud)], vocab, device)).collect::<Result<Vec<_>>>()?;
+    let (mask_loss, masked_accuracy) = evaluate(net, &batches)?;
+    Ok(Validation { mask_loss, masked_accuracy })
 }
 
 /// Next-token CE and accuracy over `batches` (no gradient, no update), weighted by scored positions.

@@ -54,7 +54,7 @@ mod tests {
     use rand::SeedableRng;
 
     fn unit_box() -> Mesh {
-        tssr_mesh::shapes::generate(3, &tssr_mesh::shapes::ShapeOptions { yaw: Yaw::None, ..Default::default() }).mesh
+        tssr_mesh::shapes::procedural(3, &tssr_mesh::shapes::ShapeOptions { yaw: Yaw::None, ..Default::default() }).mesh
     }
 
     #[test]

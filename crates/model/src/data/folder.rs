@@ -163,8 +163,8 @@ mod tests {
         let sub = dir.path().join("sub");
         std::fs::create_dir(&sub).unwrap();
         let small =
-            tssr_mesh::shapes::generate(1, &tssr_mesh::shapes::ShapeOptions { max_faces: 40, ..Default::default() });
-        let big = tssr_mesh::shapes::generate(
+            tssr_mesh::shapes::procedural(1, &tssr_mesh::shapes::ShapeOptions { max_faces: 40, ..Default::default() });
+        let big = tssr_mesh::shapes::procedural(
             2,
             &tssr_mesh::shapes::ShapeOptions { min_faces: 200, max_faces: 400, ..Default::default() },
         );

@@ -29,6 +29,14 @@ pub fn derive(seed: u64, what: u64, n: u64) -> u64 {
     mix(mix(seed ^ mix(what)) ^ n)
 }
 
+/// Stream tags of [`derive`] outside the data stream: the training noise of a step, the initial
+/// weights, the validation items and their masks.
+pub const TAG_NOISE: u64 = 6;
+/// See [`TAG_NOISE`].
+pub const TAG_INIT: u64 = 7;
+/// See [`TAG_NOISE`].
+pub const TAG_VALIDATION: u64 = 8;
+
 /// Seeds of procedural *training* shapes are below this; evaluation uses seeds at or above it, so
 /// held-out shapes are never trained on.
 pub const HELD_OUT_SEED_BASE: u64 = 1 << 40;

@@ -13,8 +13,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use tssr_mesh::pointcloud::sample_surface;
-use tssr_mesh::shapes::{try_generate, Family, ShapeOptions, Yaw};
+use tssr_mesh::pointcloud::sample_points;
+use tssr_mesh::shapes::{try_procedural, Family, ShapeOptions, Yaw};
 use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::{Mesh, PointCloud};
 
@@ -239,7 +239,7 @@ impl Dataset {
     /// The procedural shape of `shape_seed` as an item (augmented with the draws of stream index `n`),
     /// at the full face limit: e.g. a held-out shape of [`super::validation_seed`].
     pub fn shape_item(&self, shape_seed: u64, n: u64, limit: usize) -> Result<Item> {
-        let s = try_generate(shape_seed, &self.shape_options(limit))?;
+        let s = try_procedural(shape_seed, &self.shape_options(limit))?;
         self.finish(s.mesh, format!("shape:{}:{shape_seed}", s.family.name()), n, limit)
     }
 
@@ -265,7 +265,7 @@ impl Dataset {
             },
         };
         let unit = t.frame.mesh_to_unit(&surface)?;
-        let cloud = sample_surface(&unit, self.points, derive(self.seed, TAG_POINTS, n))?;
+        let cloud = sample_points(&unit, self.points, derive(self.seed, TAG_POINTS, n))?;
         Ok(Item { tokens: t.tokens, cloud, origin })
     }
 
@@ -355,7 +355,7 @@ mod tests {
     fn folder_items_are_interleaved_at_their_share_and_cycle_through_every_file() {
         let dir = tempfile::tempdir().unwrap();
         for s in 0..5u64 {
-            let m = tssr_mesh::shapes::generate(s, &ShapeOptions { max_faces: 40, ..Default::default() }).mesh;
+            let m = tssr_mesh::shapes::procedural(s, &ShapeOptions { max_faces: 40, ..Default::default() }).mesh;
             tssr_mesh::write_mesh(&dir.path().join(format!("m{s}.obj")), &m).unwrap();
         }
         let opts = DataOptions {

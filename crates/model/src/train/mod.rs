@@ -2,5 +2,6 @@
 //! losses both networks use.
 
 pub mod batch;
+pub mod loss;
 pub mod optim;
 pub mod trainer;

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use candle_nn::VarMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -18,18 +18,13 @@ use crate::checkpoint::{self, varmap_tensors};
 use crate::config::Config;
 use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item};
 use crate::error::{ModelError, Result};
-use crate::nn::encoder::Task;
 use crate::nn::init::seeded;
 use crate::train::batch::Batch;
+use crate::train::loss::{StepLosses, Validation};
 use crate::train::optim::{AdamW, AdamWConfig, Cooldown};
-use crate::tssr::losses::{mask_f32, weighted_cross_entropy};
-use crate::tssr::network::{LevelInputs, TssrNet};
-use crate::tssr::noise::mask_noise;
-use crate::tssr::{train_step, StepLosses, TrainOptions};
+use crate::tssr::TrainOptions;
 
-const TAG_NOISE: u64 = 6;
-const TAG_INIT: u64 = 7;
-const TAG_VALIDATION: u64 = 8;
+use crate::data::{TAG_INIT, TAG_NOISE, TAG_VALIDATION};
 
 /// Metadata keys of a training checkpoint.
 const KEY_STEP: &str = "step";
@@ -65,14 +60,6 @@ impl Default for TrainSettings {
             validation_items: 16,
         }
     }
-}
-
-/// Validation on held-out shapes: the sculptor's masked-token CE and accuracy at fixed t (TSSR), or
-/// the next-token CE and accuracy (the AR baseline).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct Validation {
-    pub mask_loss: f64,
-    pub masked_accuracy: f64,
 }
 
 /// A run in memory.
@@ -196,13 +183,8 @@ impl Trainer {
         let items = self.data.batch(step)?;
         let pairs: Vec<_> = items.iter().map(|i| (&i.tokens, &i.cloud)).collect();
         let batch = Batch::new(&pairs, vocab, &self.device)?;
-        match &self.net {
-            Network::Tssr(net) => {
-                let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
-                train_step(net, &batch, &mut self.opt, &self.settings.losses, &mut rng)
-            }
-            Network::Ar(net) => crate::ar::train::step(net, &batch, &mut self.opt),
-        }
+        let mut rng = ChaCha8Rng::seed_from_u64(derive(self.settings.seed, TAG_NOISE, step));
+        self.net.train_step(&batch, &mut self.opt, &self.settings.losses, &mut rng)
     }
 
     /// Set (or change) the learning-rate cool-down; it is stored with the settings, so later resumes
@@ -214,20 +196,8 @@ impl Trainer {
 
     /// Sculptor masked-token loss and accuracy on the held-out validation shapes, at t ∈ {¼, ½, ¾}
     /// with fixed masks (TSSR), or their next-token loss and accuracy (AR); no gradient, no update.
-    pub fn validate(&self) -> Result<Validation> {
-        match &self.net {
-            Network::Tssr(net) => validate(net, &self.validation, self.settings.seed, &self.device),
-            Network::Ar(net) => {
-                let vocab = Vocab::new(self.config.bins)?;
-                let batches = self
-                    .validation
-                    .iter()
-                    .map(|i| Batch::new(&[(&i.tokens, &i.cloud)], vocab, &self.device))
-                    .collect::<Result<Vec<_>>>()?;
-                let (mask_loss, masked_accuracy) = crate::ar::train::evaluate(net, &batches)?;
-                Ok(Validation { mask_loss, masked_accuracy })
-            }
-        }
+    pub fn validation(&self) -> Result<Validation> {
+        self.net.validation(&self.validation, self.settings.seed, &self.device)
     }
 
     /// Save the run (weights, optimiser moments, step, settings, wall time so far) atomically.
@@ -260,36 +230,6 @@ fn check_face_limit(config: &Config, settings: &TrainSettings) -> Result<()> {
         )));
     }
     Ok(())
-}
-
-/// See [`Trainer::validate`].
-pub fn validate(net: &TssrNet, items: &[Item], seed: u64, device: &Device) -> Result<Validation> {
-    let cfg = net.config();
-    let vocab = Vocab::new(cfg.bins)?;
-    let (mut loss, mut correct, mut masked_total, mut n) = (0.0, 0usize, 0usize, 0usize);
-    for (i, item) in items.iter().enumerate() {
-        let batch = Batch::new(&[(&item.tokens, &item.cloud)], vocab, device)?;
-        let latents = net.context.encoder.forward(&batch.points)?;
-        let levels = LevelInputs::new(cfg, batch.s, None, device)?;
-        for (j, t) in [0.25f64, 0.5, 0.75].into_iter().enumerate() {
-            let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, TAG_VALIDATION, (i * 3 + j) as u64));
-            let (x, masked) = mask_noise(&batch.x1, &batch.valid, t, vocab.mask(), &mut rng);
-            if !masked.iter().any(|&m| m) {
-                continue;
-            }
-            let tt = Tensor::new(&[t as f32], device)?;
-            let ctx = net.context_tokens(&latents, &tt, Task::Sculptor)?;
-            let logits = net.forward(&Tensor::from_vec(x, (1, batch.s), device)?, &levels, &ctx, false)?.logits;
-            let flat = logits.reshape((batch.s, cfg.bins as usize))?;
-            let target = Tensor::from_vec(batch.x1.clone(), batch.s, device)?;
-            loss += weighted_cross_entropy(&flat, &target, &mask_f32(&masked, device)?)?.to_scalar::<f32>()? as f64;
-            let pred: Vec<u32> = flat.argmax(1)?.to_vec1()?;
-            correct += (0..batch.s).filter(|&k| masked[k] && pred[k] == batch.x1[k]).count();
-            masked_total += masked.iter().filter(|&&m| m).count();
-            n += 1;
-        }
-    }
-    Ok(Validation { mask_loss: loss / n.max(1) as f64, masked_accuracy: correct as f64 / masked_total.max(1) as f64 })
 }
 
 #[cfg(test)]
@@ -348,7 +288,7 @@ mod tests {
         for (k, t) in &ma {
             assert_eq!(max_abs_diff(t, &mb[k]), 0.0, "{k}");
         }
-        let v = resumed.validate().unwrap();
+        let v = resumed.validation().unwrap();
         assert!(v.mask_loss.is_finite() && v.mask_loss > 0.0 && (0.0..=1.0).contains(&v.masked_accuracy), "{v:?}");
     }
 
@@ -385,7 +325,7 @@ mod tests {
         for (k, t) in &a {
             assert_eq!(max_abs_diff(t, &b[k]), 0.0, "{k}");
         }
-        assert_eq!(new.validate().unwrap(), old.validate().unwrap(), "zero signals change nothing");
+        assert_eq!(new.validation().unwrap(), old.validation().unwrap(), "zero signals change nothing");
         let wider = Config { d_model: 64, ..with };
         let e = Trainer::init_from(wider, settings(), &w, &dev).err().unwrap().to_string();
         assert!(e.contains("w.safetensors") && e.contains("shape"), "{e}");

@@ -1,18 +1,10 @@
-//! The losses of Algorithm 1 (method.md §4), each over the positions its weight selects.
+//! The TSSR-only losses of Algorithm 1 (method.md §4): L_φ's BCE and L_connection (the CE both
+//! networks use is [`crate::train::loss`]).
 
-use candle_core::{DType, Tensor, D};
+use candle_core::Tensor;
 
 use crate::error::Result;
 use crate::train::batch::Groups;
-
-/// Σ w·CE(logits, target) / Σ w. logits `[N, V]`, target `[N]` u32 (clamped into range where w = 0),
-/// weight `[N]` f32. Used for L_mask (w = masked) and L_uniform (w = real).
-pub fn weighted_cross_entropy(logits: &Tensor, target: &Tensor, weight: &Tensor) -> Result<Tensor> {
-    let lp = candle_nn::ops::log_softmax(logits, D::Minus1)?; // [N, V]
-    let picked = lp.gather(&target.unsqueeze(1)?, 1)?.squeeze(1)?; // [N]
-    let denom = weight.sum_all()?.to_scalar::<f32>()?.max(1.0) as f64;
-    Ok(((picked * weight)?.sum_all()?.neg()? / denom)?)
-}
 
 /// Σ w·BCE(σ(x), y) / Σ w, computed stably as max(x, 0) − x·y + log(1 + e^{−|x|}). Used for L_φ.
 pub fn weighted_bce_with_logits(x: &Tensor, y: &Tensor, weight: &Tensor) -> Result<Tensor> {
@@ -55,27 +47,10 @@ pub fn connection_loss(logits: &Tensor, groups: &Groups) -> Result<Tensor> {
     Ok((dev * w)?.sum_all()?)
 }
 
-/// A `[N]` f32 tensor from booleans.
-pub fn mask_f32(mask: &[bool], device: &candle_core::Device) -> Result<Tensor> {
-    let v: Vec<f32> = mask.iter().map(|&b| b as u8 as f32).collect();
-    Ok(Tensor::from_vec(v, mask.len(), device)?.to_dtype(DType::F32)?)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use candle_core::Device;
-
-    #[test]
-    fn cross_entropy_matches_hand_computation() {
-        let d = Device::Cpu;
-        let logits = Tensor::new(&[[0f32, 1., 2.], [1., 1., 1.]], &d).unwrap();
-        let target = Tensor::new(&[2u32, 0], &d).unwrap();
-        let w = Tensor::new(&[1f32, 0.], &d).unwrap();
-        let got: f32 = weighted_cross_entropy(&logits, &target, &w).unwrap().to_scalar().unwrap();
-        let want = -(2f32 - (1f32 + 1f32.exp() + 2f32.exp()).ln());
-        assert!((got - want).abs() < 1e-6);
-    }
 
     #[test]
     fn bce_matches_definition() {

@@ -7,6 +7,7 @@ pub mod noise;
 pub mod sampler;
 pub mod signals;
 pub mod train_step;
+pub mod validation;
 
-pub use sampler::{sample, Method, SamplerOptions, StepReport};
-pub use train_step::{train_step, train_step_phased, StepLosses, StepPhases, TrainOptions};
+pub use sampler::{sample_tokens, Method, SamplerOptions, StepReport};
+pub use train_step::{train_step, train_step_phased, StepPhases, TrainOptions};

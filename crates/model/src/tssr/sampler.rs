@@ -147,7 +147,7 @@ fn prob_of(row: &[f32], c: u32) -> f32 {
 ///
 /// Work shared by all steps is done once: the point latents (the encoder runs once per mesh), the
 /// rotary tables and level masks; the sculptor pass is skipped when nothing is masked.
-pub fn sample(
+pub fn sample_tokens(
     net: &TssrNet,
     cloud: &PointCloud,
     faces: FaceCount,
@@ -260,12 +260,12 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::nn::init::seeded_network;
-    use tssr_mesh::pointcloud::sample_surface;
+    use tssr_mesh::pointcloud::sample_points;
 
     fn setup() -> (TssrNet, PointCloud) {
         let cfg = Config { max_faces: 20, ..Config::micro() };
         let (_, net) = seeded_network(&cfg, 5, &Device::Cpu).unwrap();
-        let m = tssr_mesh::shapes::generate(0, &Default::default()).mesh;
+        let m = tssr_mesh::shapes::procedural(0, &Default::default()).mesh;
         let t = tssr_mesh::tokenizer::tokenize(
             &m,
             &tssr_mesh::tokenizer::TokenizerOptions {
@@ -275,7 +275,7 @@ mod tests {
             },
         )
         .unwrap();
-        let cloud = sample_surface(&t.frame.mesh_to_unit(&m).unwrap(), cfg.points, 1).unwrap();
+        let cloud = sample_points(&t.frame.mesh_to_unit(&m).unwrap(), cfg.points, 1).unwrap();
         (net, cloud)
     }
 
@@ -298,7 +298,8 @@ mod tests {
                 };
                 let mut seen = Vec::new();
                 let out =
-                    sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |r| seen.push((r.step, r.masked))).unwrap();
+                    sample_tokens(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |r| seen.push((r.step, r.masked)))
+                        .unwrap();
                 assert_eq!(out.len(), 45);
                 assert!(out.as_slice().iter().all(|&t| vocab.is_coord(t)), "{method:?} σ {sigma}");
                 assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
@@ -311,7 +312,7 @@ mod tests {
                     assert!(m <= (45.0 * (1.0 - kappa((k + 1) as f64 / 4.0))).floor() as usize);
                 }
                 // Seeded: the same settings give the same mesh.
-                let again = sample(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |_| {}).unwrap();
+                let again = sample_tokens(&net, &cloud, FaceCount::new(5).unwrap(), &opts, |_| {}).unwrap();
                 assert_eq!(out, again);
             }
         }
@@ -323,13 +324,13 @@ mod tests {
         // σ = 0 and no invalid-face re-masking: step 0 re-masks nothing, so the sampler stops there.
         let opts = SamplerOptions { sigma: 0.0, remask_invalid: false, early_stop: true, ..Default::default() };
         let mut seen = Vec::new();
-        let out = sample(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
+        let out = sample_tokens(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
         assert_eq!(seen, [0]);
         assert_eq!(out.len(), 36);
         // σ > 1 re-masks at every step but the last (the cap is 0 there): all T steps run.
         let opts = SamplerOptions { sigma: 1.1, ..opts };
         let mut seen = Vec::new();
-        sample(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
+        sample_tokens(&net, &cloud, FaceCount::new(4).unwrap(), &opts, |r| seen.push(r.step)).unwrap();
         assert_eq!(seen.len(), opts.steps);
     }
 
@@ -355,14 +356,14 @@ mod tests {
             ..Default::default()
         };
         let mut seen = Vec::new();
-        let out = sample(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |r| seen.push(r.masked)).unwrap();
+        let out = sample_tokens(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |r| seen.push(r.masked)).unwrap();
         assert_eq!(out.len(), 54);
         assert_eq!(seen.len(), 5);
         assert_eq!(*seen.last().unwrap(), 0);
         for (k, &m) in seen.iter().enumerate() {
             assert!(m <= (54.0 * (1.0 - kappa((k + 1) as f64 / 5.0))).floor() as usize);
         }
-        let again = sample(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |_| {}).unwrap();
+        let again = sample_tokens(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |_| {}).unwrap();
         assert_eq!(out, again, "seeded");
     }
 
@@ -370,15 +371,15 @@ mod tests {
     fn bad_requests_are_refused() {
         let (net, cloud) = setup();
         let opts = SamplerOptions::default();
-        let e = sample(&net, &cloud, FaceCount::new(21).unwrap(), &opts, |_| {}).err().unwrap().to_string();
+        let e = sample_tokens(&net, &cloud, FaceCount::new(21).unwrap(), &opts, |_| {}).err().unwrap().to_string();
         assert!(e.contains("at most 20"), "{e}");
-        let e = sample(&net, &cloud, FaceCount::new(2).unwrap(), &SamplerOptions { steps: 0, ..opts }, |_| {})
+        let e = sample_tokens(&net, &cloud, FaceCount::new(2).unwrap(), &SamplerOptions { steps: 0, ..opts }, |_| {})
             .err()
             .unwrap()
             .to_string();
         assert!(e.contains("1 step"), "{e}");
         let few = PointCloud::new(cloud.points()[..3].to_vec(), Some(cloud.normals()[..3].to_vec())).unwrap();
-        let e = sample(&net, &few, FaceCount::new(2).unwrap(), &opts, |_| {}).err().unwrap().to_string();
+        let e = sample_tokens(&net, &few, FaceCount::new(2).unwrap(), &opts, |_| {}).err().unwrap().to_string();
         assert!(e.contains("points"), "{e}");
     }
 }

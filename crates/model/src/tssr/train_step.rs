@@ -5,11 +5,12 @@ use std::time::{Duration, Instant};
 use candle_core::{DType, Device, Tensor, D};
 use rand::Rng;
 
-use super::losses::{connection_loss, mask_f32, weighted_bce_with_logits, weighted_cross_entropy};
+use super::losses::{connection_loss, weighted_bce_with_logits};
 use super::noise::{draw_t, mask_noise};
 use crate::error::Result;
 use crate::nn::encoder::Task;
 use crate::train::batch::Batch;
+use crate::train::loss::{mask_f32, weighted_cross_entropy, StepLosses};
 use crate::train::optim::AdamW;
 use crate::tssr::network::{LevelInputs, TssrNet};
 
@@ -27,24 +28,6 @@ impl Default for TrainOptions {
     fn default() -> Self {
         TrainOptions { connection_loss: true, lambda_connection: 1.0, refiner: true }
     }
-}
-
-/// The losses of one step, each logged on its own.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct StepLosses {
-    pub total: f64,
-    pub mask: f64,
-    pub uniform: f64,
-    pub phi: f64,
-    pub connection: f64,
-    /// Share of masked tokens the sculptor's argmax gets right.
-    pub masked_accuracy: f64,
-    /// Share of real tokens the refiner's argmax gets right.
-    pub refined_accuracy: f64,
-    pub grad_norm: f64,
-    pub lr: f64,
-    /// Real tokens in the batch.
-    pub tokens: usize,
 }
 
 /// Where one step's wall time went, phase by phase (host time: on the CPU every op has finished when

@@ -4,14 +4,15 @@
 //! `tssr eval`'s job; docs/results.md has both).
 
 use anyhow::{ensure, Result};
-use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::FaceCount;
-use tssr_model::ar::decode::{generate as ar_generate, ArOptions};
-use tssr_model::ar::{matched_config, ArNet};
+use tssr_model::ar::decode::{decode as ar_decode, ArOptions};
+use tssr_model::ar::ArNet;
+use tssr_model::arch::matched_config;
 use tssr_model::nn::init::seeded;
 use tssr_model::params::parameter_counts;
 use tssr_model::tssr::network::TssrNet;
-use tssr_model::tssr::sampler::{cloud_tensor, sample};
+use tssr_model::tssr::sampler::{cloud_tensor, sample_tokens};
 use tssr_model::tssr::SamplerOptions;
 
 use super::util::median_s;
@@ -54,8 +55,8 @@ pub fn run(a: Args) -> Result<()> {
     let (tssr_params, ar_params) = (parameter_counts(&cfg)?["total"], parameter_counts(&ar_cfg)?["total"]);
     let (_, tssr) = seeded(&cfg, 1, &device, TssrNet::new)?;
     let (_, ar) = seeded(&ar_cfg, 1, &device, ArNet::new)?;
-    let shape = tssr_mesh::shapes::generate(0, &Default::default()).mesh;
-    let cloud = sample_surface(&shape, cfg.points, 0)?;
+    let shape = tssr_mesh::shapes::procedural(0, &Default::default()).mesh;
+    let cloud = sample_points(&shape, cfg.points, 0)?;
     let points = cloud_tensor(&cfg, &cloud, &device)?;
     let opts = SamplerOptions { steps: a.steps, ..Default::default() };
     if !a.json {
@@ -72,7 +73,7 @@ pub fn run(a: Args) -> Result<()> {
     for &n in &a.faces {
         let faces = FaceCount::new(n)?;
         let tssr_s = median_s(a.repeats, || {
-            sample(&tssr, &cloud, faces, &opts, |_| {})?;
+            sample_tokens(&tssr, &cloud, faces, &opts, |_| {})?;
             Ok(())
         })?;
         let ar_s = if a.ar_max_faces.is_some_and(|m| n > m) {
@@ -81,7 +82,7 @@ pub fn run(a: Args) -> Result<()> {
             // Exactly N faces ([EOS] masked until then), so both write the same number of tokens.
             let ar_opts = ArOptions { max_faces: n, min_faces: n, temperature: 1.0, top_k: 0, seed: 0 };
             Some(median_s(a.repeats, || {
-                ar_generate(&ar, &points, &ar_opts, |_| {})?;
+                ar_decode(&ar, &points, &ar_opts, |_| {})?;
                 Ok(())
             })?)
         };

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use tssr_mesh::metrics::{compute, MetricOptions};
-use tssr_mesh::pointcloud::{farthest_point_sample, sample_surface};
+use tssr_mesh::pointcloud::{farthest_point_sample, sample_points};
 use tssr_mesh::tokenizer::{tokenize, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::Mesh;
 
@@ -36,10 +36,10 @@ pub fn run(a: Args) -> Result<()> {
     })?;
     let n_pts = 1_000_000;
     let t_sample = median_s(n, || {
-        black_box(sample_surface(&sphere, n_pts, 0)?);
+        black_box(sample_points(&sphere, n_pts, 0)?);
         Ok(())
     })?;
-    let dense = sample_surface(&sphere, 16_384, 0)?;
+    let dense = sample_points(&sphere, 16_384, 0)?;
     let t_fps = median_s(n, || {
         black_box(farthest_point_sample(&dense, 4096, 0));
         Ok(())

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use candle_core::{Device, Tensor};
-use tssr_mesh::pointcloud::sample_surface;
+use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::Mesh;
 use tssr_model::nn::encoder::Task;
@@ -73,7 +73,7 @@ pub fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize, device: 
     let t = tokenize(&mesh, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true })?;
     anyhow::ensure!(t.tokens.num_faces() >= faces, "bench mesh too small for {faces} faces");
     let seq = TokenSeq::new(t.tokens.as_slice()[..9 * faces].to_vec())?;
-    let cloud = sample_surface(&mesh, cfg.points, 0)?;
+    let cloud = sample_points(&mesh, cfg.points, 0)?;
     let items: Vec<(&TokenSeq, &tssr_mesh::PointCloud)> = (0..batch).map(|_| (&seq, &cloud)).collect();
     Ok(Batch::new(&items, vocab, device)?)
 }
