@@ -17,7 +17,9 @@ struct Node {
 /// The closest point of a surface to a query.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Closest {
+    /// The closest point on the surface.
     pub point: V3,
+    /// Its distance to the query.
     pub distance: f64,
     /// The triangle that holds the closest point.
     pub face: usize,

@@ -11,24 +11,61 @@ pub enum MeshError {
     /// Reading or writing failed.
     #[error(transparent)]
     Io(#[from] std::io::Error),
+    /// The content is not a valid file of the format.
     #[error("not a valid {format} file: {detail}")]
-    Parse { format: &'static str, detail: String },
+    Parse {
+        /// The format name, e.g. `"STL"`.
+        format: &'static str,
+        /// What is wrong.
+        detail: String,
+    },
+    /// The file extension is not a known mesh format.
     #[error("unsupported file extension {0:?} (expected one of: obj, ply, stl, off, gltf, glb)")]
     UnsupportedFormat(String),
+    /// The mesh has no faces.
     #[error("the mesh is empty (no faces)")]
     Empty,
+    /// The point cloud has no points.
     #[error("the point cloud is empty")]
     EmptyPoints,
+    /// A vertex has a NaN or infinite coordinate.
     #[error("vertex {index} has a non-finite coordinate {value:?}")]
-    NonFinite { index: usize, value: [f32; 3] },
+    NonFinite {
+        /// The vertex index.
+        index: usize,
+        /// Its position.
+        value: [f32; 3],
+    },
+    /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {index}, but there are only {vertices} vertices")]
-    IndexOutOfRange { face: usize, index: u64, vertices: usize },
+    IndexOutOfRange {
+        /// The face index.
+        face: usize,
+        /// The vertex index it refers to.
+        index: u64,
+        /// The number of vertices.
+        vertices: usize,
+    },
+    /// A polygon has fewer than 3 corners.
     #[error("face {face} has {corners} corners; a polygon needs at least 3")]
-    BadPolygon { face: usize, corners: usize },
+    BadPolygon {
+        /// The face index.
+        face: usize,
+        /// Its number of corners.
+        corners: usize,
+    },
+    /// Every face is degenerate.
     #[error("every face has zero area")]
     ZeroArea,
+    /// The mesh has more faces than allowed.
     #[error("the mesh has {faces} faces, more than the limit of {max}")]
-    TooManyFaces { faces: usize, max: usize },
+    TooManyFaces {
+        /// The number of faces.
+        faces: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// Any other invalid content or argument, with its message.
     #[error("{0}")]
     Invalid(String),
 }
@@ -61,6 +98,7 @@ pub type Result<T, E = MeshError> = std::result::Result<T, E>;
 
 /// Extension to attach a path to a `Result<_, MeshError>`.
 pub trait AtPath<T> {
+    /// Attach the file the error is about.
     fn at(self, path: impl AsRef<Path>) -> Result<T, FileError>;
 }
 

@@ -33,21 +33,27 @@ impl Mesh {
         Mesh::default()
     }
 
+    /// The vertex positions.
     pub fn vertices(&self) -> &[[f32; 3]] {
         &self.vertices
     }
+    /// The triangles, as vertex indices.
     pub fn faces(&self) -> &[[u32; 3]] {
         &self.faces
     }
+    /// The vertices and faces, consuming the mesh.
     pub fn into_parts(self) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
         (self.vertices, self.faces)
     }
+    /// The number of faces.
     pub fn num_faces(&self) -> usize {
         self.faces.len()
     }
+    /// The number of vertices.
     pub fn num_vertices(&self) -> usize {
         self.vertices.len()
     }
+    /// Whether the mesh has no faces.
     pub fn is_empty(&self) -> bool {
         self.faces.is_empty()
     }
@@ -75,6 +81,7 @@ impl Mesh {
         geom::normalize(geom::triangle_cross(a, b, c))
     }
 
+    /// Sum of the face areas.
     pub fn total_area(&self) -> f64 {
         (0..self.faces.len()).map(|f| self.face_area(f)).sum()
     }

@@ -20,6 +20,7 @@ pub struct MetricOptions {
     pub points: usize,
     /// F1 threshold τ in the [−1, 1] frame (default 0.02).
     pub tau: f64,
+    /// Seed of the surface sampling.
     pub seed: u64,
 }
 
@@ -32,10 +33,15 @@ impl Default for MetricOptions {
 /// HD, CD-L1, CD-L2 (×10³), NC and F1@τ of a prediction against a ground truth.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
+    /// Hausdorff distance: the larger directed maximum, in the [−1, 1] frame.
     pub hd: f64,
+    /// Chamfer L1: the sum of the two directed mean distances.
     pub cd_l1: f64,
+    /// Chamfer L2: the sum of the two directed mean squared distances, ×10³.
     pub cd_l2: f64,
+    /// Normal consistency: the mean |n · n_closest| of both directions, in [0, 1].
     pub nc: f64,
+    /// F1 at τ of precision (prediction samples within τ of the GT) and recall (the reverse).
     pub f1: f64,
 }
 

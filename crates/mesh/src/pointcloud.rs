@@ -25,15 +25,19 @@ impl PointCloud {
         }
         Ok(PointCloud { points, normals })
     }
+    /// The positions.
     pub fn points(&self) -> &[[f32; 3]] {
         &self.points
     }
+    /// The normals, one per point (zero where unknown).
     pub fn normals(&self) -> &[[f32; 3]] {
         &self.normals
     }
+    /// The number of points.
     pub fn len(&self) -> usize {
         self.points.len()
     }
+    /// Whether there are no points.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

@@ -8,6 +8,7 @@ use crate::mesh::Mesh;
 /// Topology statistics (the keys of `tssr inspect --json`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TopologyReport {
+    /// Number of faces.
     pub faces: usize,
     /// Vertices used by at least one face.
     pub vertices: usize,

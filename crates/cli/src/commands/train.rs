@@ -5,18 +5,16 @@
 //! A run directory holds `checkpoint.safetensors` (weights + AdamW state + step + settings),
 //! `snapshots/step-NNNNNNNN.safetensors` (weights only), `log.jsonl`, `loss.png` and `run.json`.
 
-use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use tssr_mesh::atomic::write_bytes_atomic;
-use tssr_mesh::render::{line_chart, Series};
 use tssr_mesh::shapes::{Family, Yaw};
 use tssr_model::data::{Curriculum, DataOptions, Source};
 use tssr_model::train::optim::{AdamWConfig, Cooldown};
+use tssr_model::train::run_dir::{LogLine, RunDir};
 use tssr_model::train::trainer::{TrainSettings, Trainer};
 use tssr_model::tssr::TrainOptions;
 
@@ -70,111 +68,85 @@ pub enum ModelKind {
     Ar,
 }
 
-/// The settings of a new run. With `--resume` they come from the checkpoint, so none may be given.
+/// The settings of a new run. With `--resume` they come from the checkpoint, so none may be given
+/// (each conflicts with `--resume`: clap refuses it by name).
 #[derive(clap::Args, Default)]
 struct SettingsArgs {
     /// Model config: a preset name (tiny, small, paper) or a JSON/TOML file. Default: tiny.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     config: Option<String>,
     /// The network: tssr, or ar (the autoregressive baseline matched to --config). Default: tssr.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "resume")]
     model: Option<ModelKind>,
     /// Data: `procedural`, one or more folders of meshes (comma-separated), or both.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     data: Option<String>,
     /// Seed of the run (weights, data, noise). Default: 0.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     seed: Option<u64>,
     /// Items per batch. Default: 4.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     batch: Option<usize>,
     /// Most faces per training item (≤ the config's max_faces). Default: 100.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     max_faces: Option<usize>,
     /// Fewest faces per procedural shape. Default: 12.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     min_faces: Option<usize>,
     /// Face-limit curriculum START:STEPS: the limit grows from START to --max-faces over STEPS steps.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     curriculum: Option<String>,
     /// Procedural families (comma-separated names; default all).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     families: Option<String>,
     /// Yaw augmentation: none, quarter (90° steps) or free. Default: quarter.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     yaw: Option<Yaw>,
     /// Per-axis scale augmentation: factors in [1 − J, 1 + J]. Default: 0.05.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     scale_jitter: Option<f64>,
     /// Share of items from folders when procedural shapes are mixed in. Default: 0.25.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     folder_share: Option<f64>,
     /// Up axis of the folder meshes. Default: y.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "resume")]
     up: Option<Up>,
     /// Hold about 1 in N folder files out of training (0: none). Default: 10.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     holdout_every: Option<u64>,
     /// Peak learning rate. Default: 1e-4 (method.md §4.7).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     lr: Option<f64>,
     /// Linear warm-up steps. Default: 500.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     warmup: Option<u64>,
     /// AdamW weight decay. Default: 0.01.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     weight_decay: Option<f64>,
     /// Turn L_connection off.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     no_connection_loss: bool,
     /// λ_conn, the weight of L_connection. Default: 1.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     lambda_connection: Option<f64>,
     /// Train a mask-only model (no refiner pass, no L_uniform, no L_φ).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     no_refiner: bool,
     /// Held-out validation shapes. Default: 16.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     validation_items: Option<usize>,
     /// Start the new run's weights from this checkpoint (weights only: a fresh optimiser, step 0);
     /// weights --config has and the checkpoint lacks are drawn from the seed (zeros for new
     /// position signals), and the log names them.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     init_from: Option<PathBuf>,
     /// Add the absolute position signals to the network (face fraction, slot, face count; tssr's
     /// addition, see docs/method.md), whatever --config says.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     position_signals: bool,
 }
 
 impl SettingsArgs {
-    fn any_given(&self) -> bool {
-        let s = self;
-        s.config.is_some()
-            || s.model.is_some()
-            || s.data.is_some()
-            || s.seed.is_some()
-            || s.batch.is_some()
-            || s.max_faces.is_some()
-            || s.min_faces.is_some()
-            || s.curriculum.is_some()
-            || s.families.is_some()
-            || s.yaw.is_some()
-            || s.scale_jitter.is_some()
-            || s.folder_share.is_some()
-            || s.up.is_some()
-            || s.holdout_every.is_some()
-            || s.lr.is_some()
-            || s.warmup.is_some()
-            || s.weight_decay.is_some()
-            || s.no_connection_loss
-            || s.lambda_connection.is_some()
-            || s.no_refiner
-            || s.validation_items.is_some()
-            || s.init_from.is_some()
-            || s.position_signals
-    }
-
     fn build(&self) -> Result<(tssr_model::Config, TrainSettings)> {
         let mut config = resolve_config(self.config.as_deref().unwrap_or("tiny"))?;
         config.position_signals |= self.position_signals;
@@ -268,97 +240,9 @@ fn parse_cooldown(spec: &str, end: u64) -> Result<Cooldown> {
     Ok(Cooldown { start: end - n, end, final_fraction: f })
 }
 
-/// One line of `log.jsonl`.
-#[derive(serde::Serialize, serde::Deserialize, Default, Clone)]
-struct LogLine {
-    step: u64,
-    /// Training wall time of the run so far (all sessions), seconds.
-    wall_s: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    loss: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    mask: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    uniform: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    phi: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    connection: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    masked_accuracy: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    refined_accuracy: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    grad_norm: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    lr: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    tokens_per_s: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    face_limit: Option<usize>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    val_mask_loss: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    val_masked_accuracy: Option<f64>,
-}
-
-/// Keep the log lines of steps ≤ `step` (the ones the checkpoint resumed from has seen).
-fn truncate_log(path: &Path, step: u64) -> Result<Vec<LogLine>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let f = std::fs::File::open(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut kept = Vec::new();
-    let mut text = String::new();
-    for line in std::io::BufReader::new(f).lines() {
-        let line = line.with_context(|| format!("{}: cannot read", path.display()))?;
-        match serde_json::from_str::<LogLine>(&line) {
-            Ok(l) if l.step <= step => {
-                text.push_str(&line);
-                text.push('\n');
-                kept.push(l);
-            }
-            _ => {}
-        }
-    }
-    write_bytes_atomic(path, text.as_bytes()).with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(kept)
-}
-
-fn ema(points: &[(f64, f64)], alpha: f64) -> Vec<(f64, f64)> {
-    let mut out = Vec::with_capacity(points.len());
-    let mut acc: Option<f64> = None;
-    for &(x, y) in points {
-        let v = match acc {
-            Some(a) => a + alpha * (y - a),
-            None => y,
-        };
-        acc = Some(v);
-        out.push((x, v));
-    }
-    out
-}
-
-fn plot(log: &[LogLine], path: &Path) -> Result<()> {
-    let pick = |f: fn(&LogLine) -> Option<f64>| -> Vec<(f64, f64)> {
-        log.iter().filter_map(|l| f(l).map(|v| (l.step as f64, v))).collect()
-    };
-    let series = vec![
-        Series { name: "total".into(), colour: [30, 30, 30], points: ema(&pick(|l| l.loss), 0.05) },
-        Series { name: "L_mask".into(), colour: [200, 40, 40], points: ema(&pick(|l| l.mask), 0.05) },
-        Series { name: "L_uniform".into(), colour: [40, 90, 200], points: ema(&pick(|l| l.uniform), 0.05) },
-        Series { name: "L_phi".into(), colour: [40, 150, 60], points: ema(&pick(|l| l.phi), 0.05) },
-        Series { name: "L_conn".into(), colour: [190, 120, 20], points: ema(&pick(|l| l.connection), 0.05) },
-        Series { name: "val L_mask".into(), colour: [150, 40, 160], points: pick(|l| l.val_mask_loss) },
-    ];
-    let img = line_chart(&series, "training losses (EMA 0.05)", "step", 900, 420);
-    img.save_png(path)?;
-    Ok(())
-}
-
 pub fn run(a: Args) -> Result<()> {
-    super::create_dir(&a.out)?;
-    let ckpt = a.out.join("checkpoint.safetensors");
+    let mut run = RunDir::open(&a.out)?;
+    let ckpt = run.checkpoint();
     if let Some(m) = a.minutes {
         if !(m.is_finite() && m > 0.0) {
             bail!("--minutes {m}: expected a positive number");
@@ -366,12 +250,6 @@ pub fn run(a: Args) -> Result<()> {
     }
     let device = a.device.open()?;
     let mut trainer = if a.resume {
-        if a.settings.any_given() {
-            bail!(
-                "--resume takes every setting from {}; give only --steps, --cooldown and the cadence flags",
-                ckpt.display()
-            );
-        }
         if !ckpt.exists() {
             bail!("{}: no checkpoint to resume from", ckpt.display());
         }
@@ -405,9 +283,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         trainer.set_cooldown(Some(c));
     }
-    let run_json = serde_json::json!({ "config": trainer.config(), "settings": trainer.settings() });
-    write_bytes_atomic(&a.out.join("run.json"), serde_json::to_string_pretty(&run_json)?.as_bytes())
-        .with_context(|| format!("{}: cannot write", a.out.display()))?;
+    run.describe(&trainer)?;
     for (dir, scan) in trainer.scans() {
         eprintln!(
             "data {}: {} meshes kept, {} over {} faces skipped, {} held out, {} unreadable",
@@ -422,18 +298,8 @@ pub fn run(a: Args) -> Result<()> {
             eprintln!("  skipped {e}");
         }
     }
-    let log_path = a.out.join("log.jsonl");
     let start = trainer.step_count();
-    let mut log = truncate_log(&log_path, start)?;
-    let mut log_file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .with_context(|| format!("{}: cannot open", log_path.display()))?;
-    let snapshots = a.out.join("snapshots");
-    if a.snapshot_every > 0 {
-        super::create_dir(&snapshots)?;
-    }
+    run.start_log(start)?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -454,10 +320,6 @@ pub fn run(a: Args) -> Result<()> {
     );
     let session = Instant::now();
     let wall = |trainer: &Trainer| trainer.wall_before() + session.elapsed().as_secs_f64();
-    let save = |trainer: &Trainer, log: &[LogLine]| -> Result<()> {
-        trainer.save(&ckpt, session.elapsed().as_secs_f64())?;
-        plot(log, &a.out.join("loss.png"))
-    };
     let mut tok_rate = 0.0;
     let budget = a.minutes.map(|m| m * 60.0);
     let out_of_time = || budget.is_some_and(|b| session.elapsed().as_secs_f64() >= b);
@@ -490,33 +352,29 @@ pub fn run(a: Args) -> Result<()> {
             line.val_mask_loss = Some(v.mask_loss);
             line.val_masked_accuracy = Some(v.masked_accuracy);
         }
-        writeln!(log_file, "{}", serde_json::to_string(&line)?)
-            .with_context(|| format!("{}: cannot write", log_path.display()))?;
-        log.push(line.clone());
+        let validated = (line.val_mask_loss, line.val_masked_accuracy);
+        run.log(line)?;
         let msg = format!(
             "loss {:.3} (mask {:.3} uni {:.3} φ {:.3} conn {:.3}) acc {:.2}/{:.2} {:.0} tok/s",
             l.total, l.mask, l.uniform, l.phi, l.connection, l.masked_accuracy, l.refined_accuracy, tok_rate
         );
         bar.set_position(step);
         bar.set_message(msg.clone());
-        if !tty && (step % a.log_every == 0 || line.val_mask_loss.is_some()) {
-            let val = match (line.val_mask_loss, line.val_masked_accuracy) {
+        if !tty && (step % a.log_every == 0 || validated.0.is_some()) {
+            let val = match validated {
                 (Some(vl), Some(va)) => format!("  val {vl:.3} acc {va:.3}"),
                 _ => String::new(),
             };
             eprintln!("step {step}/{} {msg} faces≤{face_limit} {:.0}s{val}", a.steps, wall(&trainer));
         }
         if step % a.checkpoint_every == 0 {
-            save(&trainer, &log)?;
+            run.save(&trainer, session.elapsed().as_secs_f64())?;
         }
         if a.snapshot_every > 0 && step % a.snapshot_every == 0 {
-            trainer.save_weights(
-                &snapshots.join(format!("step-{step:08}.safetensors")),
-                session.elapsed().as_secs_f64(),
-            )?;
+            run.snapshot(&trainer, session.elapsed().as_secs_f64())?;
         }
     }
-    save(&trainer, &log)?;
+    run.save(&trainer, session.elapsed().as_secs_f64())?;
     bar.finish_and_clear();
     let why = if stop.load(Ordering::Relaxed) {
         "interrupted"
@@ -533,4 +391,44 @@ pub fn run(a: Args) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{Args as _, Parser};
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    /// Every setting of a new run is refused with `--resume`, by clap, naming it: a flag added to
+    /// [`SettingsArgs`] without `conflicts_with = "resume"` fails here.
+    #[test]
+    fn every_new_run_setting_conflicts_with_resume() {
+        let settings = SettingsArgs::augment_args(clap::Command::new("settings"));
+        let mut checked = 0;
+        for arg in settings.get_arguments() {
+            let long = format!("--{}", arg.get_long().expect("settings are long flags"));
+            let mut argv = vec!["tssr".to_string(), "--out".into(), "r".into(), "--resume".into(), long.clone()];
+            if arg.get_action().takes_values() {
+                // A value each parser accepts (strings are checked later, in `build`).
+                let value = match arg.get_id().as_str() {
+                    "yaw" => "quarter".to_string(),
+                    _ => arg.get_possible_values().first().map_or("1".to_string(), |v| v.get_name().to_string()),
+                };
+                argv.push(value);
+            }
+            let err = Cli::try_parse_from(&argv).err().unwrap_or_else(|| panic!("{long} accepted with --resume"));
+            assert_eq!(err.kind(), clap::error::ErrorKind::ArgumentConflict, "{long}: {err}");
+            assert!(err.to_string().contains(&long), "{err}");
+            checked += 1;
+        }
+        assert!(checked >= 20, "{checked}");
+        // Without --resume they parse.
+        assert!(Cli::try_parse_from(["tssr", "--out", "r", "--lr", "0.1"]).is_ok());
+    }
 }

@@ -113,7 +113,9 @@ impl RenderOptions {
 /// Something to render.
 #[derive(Clone, Copy, Debug)]
 pub enum Item<'a> {
+    /// A mesh, flat-shaded.
     Mesh(&'a Mesh),
+    /// A point cloud.
     Points(&'a PointCloud),
 }
 
@@ -130,12 +132,14 @@ impl Item<'_> {
 /// One captioned panel of [`render_panels`].
 #[derive(Clone, Debug)]
 pub struct Panel<'a> {
+    /// What the panel shows.
     pub item: Item<'a>,
     /// Text shown above the panel (printable ASCII; other characters show as `?`).
     pub caption: String,
 }
 
 impl<'a> Panel<'a> {
+    /// A panel of `item` under `caption`.
     pub fn new(item: Item<'a>, caption: impl Into<String>) -> Panel<'a> {
         Panel { item, caption: caption.into() }
     }
@@ -169,9 +173,11 @@ impl Image {
         (rgb.len() == width as usize * height as usize * 3).then_some(Image { width, height, rgb })
     }
 
+    /// The width in pixels.
     pub fn width(&self) -> u32 {
         self.width
     }
+    /// The height in pixels.
     pub fn height(&self) -> u32 {
         self.height
     }
@@ -179,6 +185,7 @@ impl Image {
     pub fn rgb(&self) -> &[u8] {
         &self.rgb
     }
+    /// The pixels, consuming the image.
     pub fn into_rgb(self) -> Vec<u8> {
         self.rgb
     }

@@ -7,8 +7,11 @@ use super::Image;
 /// One curve: `(x, y)` points in x order; points with y ≤ 0 or non-finite are skipped (log axis).
 #[derive(Clone, Debug)]
 pub struct Series {
+    /// The legend label.
     pub name: String,
+    /// The sRGB line colour.
     pub colour: [u8; 3],
+    /// The `(x, y)` points.
     pub points: Vec<(f64, f64)>,
 }
 

@@ -32,6 +32,7 @@ pub struct Manifest {
     pub up_axis: String,
     /// The options the shapes were generated with.
     pub options: ShapeOptions,
+    /// One entry per file, in index order.
     pub shapes: Vec<ManifestEntry>,
 }
 
@@ -44,7 +45,9 @@ pub struct ManifestEntry {
     pub seed: u64,
     /// The family name.
     pub family: String,
+    /// The number of faces.
     pub faces: usize,
+    /// The number of vertices.
     pub vertices: usize,
     /// The drawn parameters.
     pub params: serde_json::Value,

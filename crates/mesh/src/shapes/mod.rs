@@ -96,35 +96,65 @@ pub use dataset::{dataset_seed, write_dataset, Manifest, ManifestEntry};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Family {
+    /// A rectangular box.
     Box,
+    /// A box with bevelled vertical edges (an octagonal prism) or all 12 edges bevelled.
     BeveledBox,
+    /// A prism of 3 or 5–8 sides, upright or lying on a face.
     Prism,
+    /// A cylinder of 6–32 sides, upright or lying.
     Cylinder,
+    /// A pyramid of 3–8 sides, plain or an obelisk.
     Pyramid,
+    /// A cone of 6–32 sides: plain, tipped (cylinder + cone) or a bicone.
     Cone,
+    /// A truncated cone of 3–32 sides, narrowing or widening upward.
     Frustum,
+    /// A UV sphere: sphere, ellipsoid, dome or capsule.
     UvSphere,
+    /// A (stretched) icosphere of subdivision 0 or 1.
     Icosphere,
+    /// A torus, flat or standing.
     Torus,
+    /// A wedge, roof, ramp or landing profile, extruded horizontally.
     Wedge,
+    /// A surface of revolution: barrel, vase, bottle, goblet or finial.
     Lathe,
+    /// An icosphere with randomly pushed vertices, squashed.
     Rock,
+    /// An extruded L outline, flat or standing.
     ExtrudeL,
+    /// An extruded T outline, flat or standing.
     ExtrudeT,
+    /// An extruded U outline, flat or standing.
     ExtrudeU,
+    /// A flight of 2–10 steps.
     Stairs,
+    /// An extruded star of 4–8 points, flat or standing.
     Star,
+    /// An extruded plus sign or Latin cross.
     Cross,
+    /// An extruded arrow: plain, notched or double-headed.
     Arrow,
+    /// A table: a top on legs or a pedestal.
     Table,
+    /// A chair: seat, legs and an optional back.
     Chair,
+    /// A shelf unit: sides, bottom, top and shelves.
     Shelf,
+    /// A desk or floor lamp: base, pole and shade.
     Lamp,
+    /// A building: body, roof, door, windows, chimney.
     Building,
+    /// A tower: shaft with a cone roof, battlements or flat cap.
     Tower,
+    /// A bench: seat on panels or legs, with an optional backrest.
     Bench,
+    /// A fence section: posts with rails or pickets.
     Fence,
+    /// A tree: a tapered trunk under a crown.
     Tree,
+    /// A classical column: plinth, shaft, capital.
     Column,
 }
 
@@ -322,6 +352,7 @@ pub enum Yaw {
 }
 
 impl Yaw {
+    /// The lower-case name (as [`FromStr`] accepts).
     pub fn name(self) -> &'static str {
         match self {
             Yaw::None => "none",
@@ -405,6 +436,7 @@ impl ShapeOptions {
 /// A generated shape.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shape {
+    /// The family it was drawn from.
     pub family: Family,
     /// The z-up triangle mesh (all parts together).
     pub mesh: Mesh,

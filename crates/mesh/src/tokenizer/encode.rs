@@ -13,13 +13,16 @@ use super::vocab::Vocab;
 /// How to tokenize.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TokenizerOptions {
+    /// The vocabulary (bins per axis).
     pub vocab: Vocab,
+    /// Which input axis points up.
     pub up: UpAxis,
     /// `false`: the mesh is already in the unit frame [−0.5, 0.5]³ (as detokenize writes it).
     pub normalize: bool,
 }
 
 impl TokenizerOptions {
+    /// Options for `vocab`: y up, normalised.
     pub fn new(vocab: Vocab) -> TokenizerOptions {
         TokenizerOptions { vocab, up: UpAxis::Y, normalize: true }
     }
@@ -41,6 +44,7 @@ pub struct CleanReport {
 /// The result of tokenizing a mesh.
 #[derive(Clone, Debug)]
 pub struct Tokenized {
+    /// The tokens, 9 per face.
     pub tokens: TokenSeq,
     /// Input ↔ unit frame (to map outputs back).
     pub frame: Frame,
@@ -48,6 +52,7 @@ pub struct Tokenized {
     pub vertices: Vec<[u32; 3]>,
     /// Sorted, rotated faces into `vertices`.
     pub faces: Vec<[u32; 3]>,
+    /// What cleaning removed.
     pub report: CleanReport,
 }
 

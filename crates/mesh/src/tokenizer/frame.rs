@@ -67,7 +67,9 @@ impl std::str::FromStr for UpAxis {
 /// v ↦ (v − center) / scale.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Normalization {
+    /// The point that maps to 0.
     pub center: V3,
+    /// The length that maps to 1.
     pub scale: f64,
 }
 
@@ -80,10 +82,12 @@ impl Normalization {
         }
         Ok(Normalization { center: b.center(), scale })
     }
+    /// v ↦ (v − center) / scale.
     #[inline]
     pub fn apply(&self, v: V3) -> V3 {
         geom::scale(geom::sub(v, self.center), 1.0 / self.scale)
     }
+    /// v ↦ v · scale + center, the inverse of [`Normalization::apply`].
     #[inline]
     pub fn invert(&self, v: V3) -> V3 {
         geom::add(geom::scale(v, self.scale), self.center)
@@ -93,6 +97,7 @@ impl Normalization {
 /// Input frame ↔ the tokenizer's unit frame (z up, [−0.5, 0.5]³).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Frame {
+    /// Which input axis points up.
     pub up: UpAxis,
     /// `None`: the input is already in the unit frame (`--no-normalize`).
     pub normalization: Option<Normalization>,

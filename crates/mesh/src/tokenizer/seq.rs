@@ -14,11 +14,13 @@ pub const TOKENS_PER_FACE: usize = 9;
 pub struct FaceCount(NonZeroUsize);
 
 impl FaceCount {
+    /// `n` faces; errors when `n` is 0.
     pub fn new(n: usize) -> Result<FaceCount> {
         NonZeroUsize::new(n)
             .map(FaceCount)
             .ok_or_else(|| MeshError::Invalid("the face count must be at least 1".into()))
     }
+    /// N, the number of faces.
     pub fn get(self) -> usize {
         self.0.get()
     }
@@ -31,12 +33,16 @@ impl FaceCount {
 /// Where token `i` sits: face `i/9`, vertex `(i/3) mod 3` within the face, coordinate `i mod 3` (0 = z).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TokenPos {
+    /// The face, `i / 9`.
     pub face: u32,
+    /// The corner within the face, 0–2.
     pub vertex: u8,
+    /// The coordinate within the corner: 0 = z, 1 = y, 2 = x.
     pub coord: u8,
 }
 
 impl TokenPos {
+    /// The position of token `i`.
     #[inline]
     pub fn of(i: usize) -> TokenPos {
         TokenPos { face: (i / 9) as u32, vertex: ((i / 3) % 3) as u8, coord: (i % 3) as u8 }
@@ -62,6 +68,7 @@ impl TokenSeq {
     pub fn filled(n: FaceCount, id: u32) -> TokenSeq {
         TokenSeq(vec![id; n.tokens()])
     }
+    /// The ids.
     pub fn as_slice(&self) -> &[u32] {
         &self.0
     }
@@ -69,15 +76,19 @@ impl TokenSeq {
     pub fn as_mut_slice(&mut self) -> &mut [u32] {
         &mut self.0
     }
+    /// The ids, consuming the sequence.
     pub fn into_vec(self) -> Vec<u32> {
         self.0
     }
+    /// The number of tokens, 9N.
     pub fn len(&self) -> usize {
         self.0.len()
     }
+    /// Whether there are no tokens.
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
+    /// N, the number of faces.
     pub fn num_faces(&self) -> usize {
         self.0.len() / TOKENS_PER_FACE
     }
@@ -127,9 +138,11 @@ impl SharedVertexGroups {
         }
         g
     }
+    /// The number of groups.
     pub fn len(&self) -> usize {
         self.starts.len() - 1
     }
+    /// Whether there are no groups.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -137,6 +150,7 @@ impl SharedVertexGroups {
     pub fn group(&self, g: usize) -> &[u32] {
         &self.offsets[self.starts[g] as usize..self.starts[g + 1] as usize]
     }
+    /// Every group's token offsets, in order.
     pub fn iter(&self) -> impl ExactSizeIterator<Item = &[u32]> + '_ {
         (0..self.len()).map(|g| self.group(g))
     }

@@ -4,4 +4,5 @@
 pub mod batch;
 pub mod loss;
 pub mod optim;
+pub mod run_dir;
 pub mod trainer;
