@@ -11,8 +11,8 @@ use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 use tssr_mesh::Mesh;
-use tssr_model::eval::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
-use tssr_model::infer::{Condition, Model};
+use tssr_model::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
+use tssr_model::{Condition, Model};
 
 pub struct Report {
     dir: PathBuf,

@@ -176,8 +176,8 @@ pub fn load_for_fine_tuning(path: &Path, cfg: &Config, device: &Device) -> Resul
 /// Write the model weights of checkpoint `src` (and its metadata) to `dst` as `dtype` (f32, or f16 /
 /// bf16 at half the size; loading widens them to f32), dropping every other tensor (e.g. optimiser
 /// state): an inference checkpoint. Returns the bytes written.
-pub fn export_weights(src: &Path, dst: &Path, extra_prefixes: &[&str], dtype: DType) -> Result<u64> {
-    let loaded = load(src, &Device::Cpu, extra_prefixes)?;
+pub fn export_weights(src: &Path, dst: &Path, dtype: DType) -> Result<u64> {
+    let loaded = load_weights(src, &Device::Cpu)?;
     let md: BTreeMap<String, String> =
         loaded.metadata.into_iter().filter(|(k, _)| k != FORMAT_KEY && k != CONFIG_KEY).collect();
     let tensors = varmap_tensors(&loaded.varmap)
@@ -231,7 +231,7 @@ mod tests {
         with_state.insert("optim.m.x".into(), Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap());
         let (src, dst) = (dir.path().join("train.safetensors"), dir.path().join("w.safetensors"));
         save(&src, &tiny(), &with_state, &BTreeMap::from([("step".to_string(), "9".to_string())])).unwrap();
-        export_weights(&src, &dst, &["optim."], DType::F32).unwrap();
+        export_weights(&src, &dst, DType::F32).unwrap();
         let l = load(&dst, &Device::Cpu, &[]).unwrap();
         assert!(l.extra.is_empty());
         assert_eq!(l.metadata["step"], "9");
@@ -244,8 +244,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (src, vm) = saved(dir.path());
         let (full, half) = (dir.path().join("f32.safetensors"), dir.path().join("f16.safetensors"));
-        let n32 = export_weights(&src, &full, &[], DType::F32).unwrap();
-        let n16 = export_weights(&src, &half, &[], DType::F16).unwrap();
+        let n32 = export_weights(&src, &full, DType::F32).unwrap();
+        let n16 = export_weights(&src, &half, DType::F16).unwrap();
         assert!((n16 as f64) < 0.55 * n32 as f64, "{n16} vs {n32} bytes");
         let l = load(&half, &Device::Cpu, &[]).unwrap();
         for (k, t) in varmap_tensors(&vm) {

@@ -1,23 +1,51 @@
 //! The TSSR model (method.md): the networks (the TSSR hourglass denoiser and the autoregressive
-#![warn(missing_docs)]
 //! baseline), their training, inference and evaluation, on candle with fused CPU kernels.
+//!
+//! The root re-exports what a program that trains, runs or evaluates a model needs:
+//! - configs and checkpoints: [`Config`], [`describe_checkpoint`], [`export_weights`],
+//!   [`parameter_counts`];
+//! - inference: [`Model`] (load, [`Model::generate`]) on a [`Condition`] (an input mesh or point cloud
+//!   in the model's frame) → [`Generation`], with [`SamplerOptions`];
+//! - training: [`Trainer`] with [`TrainSettings`] (data: [`data`]), writing a [`RunDir`];
+//! - evaluation: [`evaluate`] a [`Case`] → [`Outcome`], [`summarize`] the [`Row`]s;
+//! - where it runs: [`DeviceChoice`], [`open_device`].
+//!
+//! The layers beneath are documented modules for benchmarks and research code: [`nn`] (shared
+//! layers), [`tssr`] (the denoiser, its losses, training step and sampler), [`ar`] (the baseline),
+//! [`train`] (optimiser, batch, run directory), and [`kernels`] (the fused CPU kernels).
+#![warn(missing_docs)]
 
 pub mod ar;
-pub mod arch;
-pub mod checkpoint;
-pub mod config;
+mod arch;
+mod checkpoint;
+mod config;
 pub mod data;
-pub mod device;
-pub mod error;
-pub mod eval;
-pub mod infer;
+mod device;
+mod error;
+mod eval;
+mod infer;
 pub mod nn;
-pub mod params;
+mod params;
 #[cfg(test)]
 mod test_util;
 pub mod train;
 pub mod tssr;
 
-pub use config::Config;
+pub use arch::{matched_config, Network};
+pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
+pub use config::{Arch, Config, RopeKind, Windows};
+pub use device::{open as open_device, DeviceChoice, Opened};
 pub use error::{ModelError, Result};
-pub use tssr::network::TssrNet;
+pub use eval::{
+    evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions, FaceStrategy,
+    HeldOut, Outcome, Row, Summary,
+};
+pub use infer::{Condition, Generation, Model};
+pub use params::{parameter_counts, parameter_shapes};
+pub use train::loss::{StepLosses, Validation};
+pub use train::optim::{AdamWConfig, Cooldown};
+pub use train::run_dir::{LogLine, RunDir};
+pub use train::trainer::{TrainSettings, Trainer};
+pub use tssr::sampler::{Method, SamplerOptions, StepReport};
+pub use tssr::TrainOptions;
+pub use tssr_kernels as kernels;

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use candle_core::Device;
-use tssr_model::device::DeviceChoice;
-use tssr_model::infer::Model;
+use tssr_model::DeviceChoice;
+use tssr_model::Model;
 
 /// The built-in model (committed under `weights/`, see `weights/README.md`).
 pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");
@@ -23,7 +23,7 @@ pub struct DeviceArg {
 impl DeviceArg {
     /// Open the device and say in the log which it is.
     pub fn open(&self) -> Result<Device> {
-        let opened = tssr_model::device::open(self.device)?;
+        let opened = tssr_model::open_device(self.device)?;
         eprintln!("device: {}", opened.description);
         Ok(opened.device)
     }

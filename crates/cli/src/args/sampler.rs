@@ -1,7 +1,7 @@
 //! The sampler's flags (method.md §5), shared by generate, eval and demo.
 
 use anyhow::Result;
-use tssr_model::tssr::{Method, SamplerOptions};
+use tssr_model::{Method, SamplerOptions};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MethodArg {

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Result;
 use tssr_mesh::io::read_mesh;
 use tssr_mesh::tokenizer::UpAxis;
-use tssr_model::eval::{procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::{procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
 
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
 use crate::report::Report;

@@ -7,11 +7,9 @@ use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
-use tssr_model::eval::{
-    folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut,
-};
-use tssr_model::infer::Model;
-use tssr_model::train::trainer::TrainSettings;
+use tssr_model::Model;
+use tssr_model::TrainSettings;
+use tssr_model::{folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
 
 use crate::args::input::Up;
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};

@@ -4,8 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use candle_core::DType;
-use tssr_model::checkpoint::export_weights;
-use tssr_model::train::optim::AdamW;
+use tssr_model::export_weights;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -32,7 +31,7 @@ pub fn run(a: Args) -> Result<()> {
         Precision::F16 => DType::F16,
         Precision::Bf16 => DType::BF16,
     };
-    let bytes = export_weights(&a.checkpoint, &a.out, &[AdamW::PREFIX], dtype)?;
+    let bytes = export_weights(&a.checkpoint, &a.out, dtype)?;
     eprintln!("{} → {} ({:.1} MB, weights only)", a.checkpoint.display(), a.out.display(), bytes as f64 / 1e6);
     Ok(())
 }

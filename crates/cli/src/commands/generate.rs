@@ -8,8 +8,8 @@ use anyhow::Result;
 use tssr_mesh::io::{write_mesh, Input};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
-use tssr_model::arch::Network;
-use tssr_model::infer::Condition;
+use tssr_model::Condition;
+use tssr_model::Network;
 
 use crate::args::input::{MeshInput, Up};
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};

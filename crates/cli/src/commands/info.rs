@@ -1,8 +1,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use tssr_model::checkpoint::describe;
-use tssr_model::params::parameter_counts;
+use tssr_model::describe_checkpoint;
+use tssr_model::parameter_counts;
 
 use crate::args::config::resolve_config;
 
@@ -23,7 +23,7 @@ pub fn run(a: Args) -> Result<()> {
     let (config, extra) = match (&a.config, &a.checkpoint) {
         (Some(spec), _) => (resolve_config(spec)?, serde_json::Value::Null),
         (None, Some(p)) => {
-            let info = describe(p)?;
+            let info = describe_checkpoint(p)?;
             let extra = serde_json::json!({ "file": p, "bytes": info.bytes, "tensors": info.tensors, "metadata": info.metadata });
             (info.config, extra)
         }

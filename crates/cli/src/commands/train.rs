@@ -13,10 +13,10 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use tssr_mesh::shapes::{Family, Yaw};
 use tssr_model::data::{Curriculum, DataOptions, Source};
-use tssr_model::train::optim::{AdamWConfig, Cooldown};
-use tssr_model::train::run_dir::{LogLine, RunDir};
-use tssr_model::train::trainer::{TrainSettings, Trainer};
-use tssr_model::tssr::TrainOptions;
+use tssr_model::TrainOptions;
+use tssr_model::{AdamWConfig, Cooldown};
+use tssr_model::{LogLine, RunDir};
+use tssr_model::{TrainSettings, Trainer};
 
 use crate::args::config::resolve_config;
 use crate::args::input::Up;
@@ -152,7 +152,7 @@ impl SettingsArgs {
         config.position_signals |= self.position_signals;
         let config = match self.model.unwrap_or_default() {
             ModelKind::Tssr => config,
-            ModelKind::Ar => tssr_model::arch::matched_config(&config)?,
+            ModelKind::Ar => tssr_model::matched_config(&config)?,
         };
         let d = TrainSettings::default();
         let mut data = DataOptions {

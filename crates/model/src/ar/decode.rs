@@ -5,7 +5,7 @@
 use candle_core::{DType, Device, Module, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tssr_mesh::tokenizer::{TokenSeq, Vocab};
+use tssr_mesh::tokenizer::{TokenSeq, Vocab, TOKENS_PER_FACE};
 
 use super::network::{ArBlock, ArNet};
 use crate::error::{ModelError, Result};
@@ -93,7 +93,7 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
     let device: Device = net.device().clone();
     let vocab = Vocab::new(cfg.bins)?;
     let eos = cfg.bins;
-    let capacity = 9 * opts.max_faces + 1;
+    let capacity = TOKENS_PER_FACE * opts.max_faces + 1;
     let rope = net.rope(capacity)?;
     let latents = net.encoder.forward(points)?; // [1, L, d_ctx]
     let (h, hd) = (cfg.heads, cfg.head_dim());
@@ -120,9 +120,9 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
         }
         let logits = net.head.forward(&net.norm.forward(&x)?)?; // [1, 1, V + 1]
         let mut row: Vec<f32> = logits.flatten_all()?.to_vec1()?;
-        let faces = pos / 9;
+        let faces = pos / TOKENS_PER_FACE;
         // [EOS] only between faces, and not before `min_faces`.
-        if pos % 9 != 0 || faces < opts.min_faces.max(1) {
+        if pos % TOKENS_PER_FACE != 0 || faces < opts.min_faces.max(1) {
             row[eos as usize] = f32::NEG_INFINITY;
         }
         let next = pick(&row, opts.temperature, opts.top_k, &mut rng);
@@ -130,12 +130,12 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
             break;
         }
         tokens.push(next);
-        if tokens.len() % 9 == 0 {
-            on_face(tokens.len() / 9);
+        if tokens.len() % TOKENS_PER_FACE == 0 {
+            on_face(tokens.len() / TOKENS_PER_FACE);
         }
         input = next;
     }
-    tokens.truncate(tokens.len() / 9 * 9);
+    tokens.truncate(tokens.len() / TOKENS_PER_FACE * TOKENS_PER_FACE);
     Ok(TokenSeq::new(tokens)?)
 }
 

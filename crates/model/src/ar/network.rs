@@ -11,6 +11,7 @@
 
 use candle_core::{Device, Module, Tensor};
 use candle_nn::{Embedding, VarBuilder};
+use tssr_mesh::tokenizer::{Vocab, TOKENS_PER_FACE};
 
 use crate::config::{Arch, Config, RopeKind};
 use crate::error::{ModelError, Result};
@@ -21,7 +22,7 @@ use crate::nn::rope::{Level, RopeTable};
 use tssr_kernels::attention::Window;
 
 /// Slots of the learned position-in-face embedding.
-const SLOTS: usize = 9;
+const SLOTS: usize = TOKENS_PER_FACE;
 
 /// Pre-RMSNorm decoder block: causal self-attention, cross-attention to the point latents, SwiGLU.
 #[derive(Clone, Debug)]
@@ -79,7 +80,7 @@ impl ArNet {
         let d = cfg.d_model;
         Ok(ArNet {
             cfg: cfg.clone(),
-            embed: candle_nn::embedding(cfg.bins as usize + 4, d, vb.pp("embed"))?,
+            embed: candle_nn::embedding(Vocab::new(cfg.bins)?.size() as usize, d, vb.pp("embed"))?,
             slot: candle_nn::embedding(SLOTS, d, vb.pp("slot"))?,
             blocks: (0..layers).map(|i| ArBlock::new(cfg, vb.pp(format!("blocks.{i}")))).collect::<Result<_>>()?,
             norm: RmsNorm::new(d, cfg.norm_eps, vb.pp("norm"))?,
@@ -99,7 +100,7 @@ impl ArNet {
 
     /// Longest input: [BOS] and 9 · max_faces tokens.
     pub fn max_len(&self) -> usize {
-        9 * self.cfg.max_faces + 1
+        TOKENS_PER_FACE * self.cfg.max_faces + 1
     }
 
     /// The rotary table for `len` positions (1-D over the token index).

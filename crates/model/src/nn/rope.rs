@@ -9,6 +9,7 @@
 use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor, D};
+use tssr_mesh::tokenizer::TOKENS_PER_FACE;
 
 use crate::config::RopeKind;
 use crate::error::Result;
@@ -29,7 +30,7 @@ impl Level {
     /// Positions of this level per face (9, 3, 1).
     pub fn per_face(self) -> usize {
         match self {
-            Level::Token => 9,
+            Level::Token => TOKENS_PER_FACE,
             Level::Vertex => 3,
             Level::Face => 1,
         }
@@ -51,7 +52,7 @@ fn layout(kind: RopeKind, level: Level, hd: usize) -> Vec<usize> {
 fn positions(kind: RopeKind, level: Level, i: usize) -> Vec<i64> {
     let i = i as i64;
     match (kind, level) {
-        (RopeKind::MultiLevel, Level::Token) => vec![i / 9, (i / 3) % 3, i % 3],
+        (RopeKind::MultiLevel, Level::Token) => vec![i / TOKENS_PER_FACE as i64, (i / 3) % 3, i % 3],
         (RopeKind::MultiLevel, Level::Vertex) => vec![i / 3, i % 3, 0],
         _ => vec![i],
     }

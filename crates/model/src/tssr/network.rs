@@ -13,6 +13,7 @@ use crate::nn::layers::Linear;
 use crate::nn::rope::{Level, RopeTable};
 use crate::tssr::signals::PositionSignals;
 use tssr_kernels::attention::Window;
+use tssr_mesh::tokenizer::{Vocab, TOKENS_PER_FACE};
 
 /// Shortening factor between levels.
 const SHORTEN: usize = 3;
@@ -39,21 +40,22 @@ impl LevelInputs {
     pub fn new(cfg: &Config, s: usize, valid: Option<&Tensor>, device: &Device) -> Result<LevelInputs> {
         let hd = cfg.head_dim();
         let table = |level: Level, len| RopeTable::new(cfg.rope, level, len, hd, cfg.rope_theta, device);
-        let ropes = [table(Level::Token, s)?, table(Level::Vertex, s / 3)?, table(Level::Face, s / 9)?];
+        let ropes = [table(Level::Token, s)?, table(Level::Vertex, s / 3)?, table(Level::Face, s / TOKENS_PER_FACE)?];
         let masks = match valid {
             None => [None, None, None],
             Some(v) => {
                 // A face is real iff its first token is (padding comes in whole faces).
                 let (b, _) = v.dims2()?;
                 let vertex = v.reshape((b, s / 3, 3))?.narrow(2, 0, 1)?.squeeze(2)?.contiguous()?;
-                let face = v.reshape((b, s / 9, 9))?.narrow(2, 0, 1)?.squeeze(2)?.contiguous()?;
+                let face =
+                    v.reshape((b, s / TOKENS_PER_FACE, TOKENS_PER_FACE))?.narrow(2, 0, 1)?.squeeze(2)?.contiguous()?;
                 [Some(v.clone()), Some(vertex), Some(face)]
             }
         };
         let signals = if cfg.position_signals {
             // N per item: its real faces (every face when nothing is padded).
             let faces: Vec<usize> = match &masks[2] {
-                None => vec![s / 9],
+                None => vec![s / TOKENS_PER_FACE],
                 Some(f) => f
                     .to_dtype(candle_core::DType::U32)?
                     .sum(1)?
@@ -105,7 +107,7 @@ impl TssrNet {
         let stack = |i: usize, name: &str| Stack::new(cfg, n[i], first[i], vb.pp(name));
         Ok(TssrNet {
             cfg: cfg.clone(),
-            embed: candle_nn::embedding(cfg.bins as usize + 4, d, vb.pp("embed"))?,
+            embed: candle_nn::embedding(Vocab::new(cfg.bins)?.size() as usize, d, vb.pp("embed"))?,
             tok_down: stack(0, "tok_down")?,
             down1: Linear::new(SHORTEN * d, d, vb.pp("down1"))?,
             vert_down: stack(1, "vert_down")?,
@@ -146,7 +148,7 @@ impl TssrNet {
     /// `context` from [`Context::tokens`] `[B, L + 2, d_ctx]`.
     pub fn forward(&self, x: &Tensor, levels: &LevelInputs, context: &Tensor, want_confidence: bool) -> Result<Output> {
         let (b, s) = x.dims2()?;
-        if s == 0 || s % 9 != 0 {
+        if s == 0 || s % TOKENS_PER_FACE != 0 {
             return Err(ModelError::Input(format!("a sequence must be a non-zero multiple of 9 tokens, got {s}")));
         }
         if b == 0 {
@@ -176,8 +178,8 @@ impl TssrNet {
         let h0 = self.tok_down.forward(
             &e,
             t,
-            self.window(w.token, 9, 9),
-            &Memory::new(Some((&e, t)), self.window(w.token, 9, 9), context),
+            self.window(w.token, TOKENS_PER_FACE, TOKENS_PER_FACE),
+            &Memory::new(Some((&e, t)), self.window(w.token, TOKENS_PER_FACE, TOKENS_PER_FACE), context),
         )?;
         // Down to the vertex level: concatenate each group of 3, Linear(3d → d).
         let xv = self.down1.forward(&h0.reshape((b, s / 3, SHORTEN * d))?)?; // [B, S/3, d]
@@ -185,7 +187,7 @@ impl TssrNet {
             &xv,
             v,
             self.window(w.vertex, 3, 3),
-            &Memory::new(Some((&h0, t)), self.window(w.vertex, 3, 9), context),
+            &Memory::new(Some((&h0, t)), self.window(w.vertex, 3, TOKENS_PER_FACE), context),
         )?;
         // Down to the face level.
         let xf = self.down2.forward(&h1.reshape((b, s / 9, SHORTEN * d))?)?; // [B, S/9, d]
@@ -208,8 +210,8 @@ impl TssrNet {
         let hf = self.tok_up.forward(
             &ut,
             t,
-            self.window(w.token, 9, 9),
-            &Memory::new(Some((&g1, v)), self.window(w.token, 9, 3), context),
+            self.window(w.token, TOKENS_PER_FACE, TOKENS_PER_FACE),
+            &Memory::new(Some((&g1, v)), self.window(w.token, TOKENS_PER_FACE, 3), context),
         )?;
 
         let logits = self.head.forward(&hf)?; // [B, S, V]

@@ -5,7 +5,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tssr_mesh::tokenizer::{FaceCount, TokenSeq, Vocab};
+use tssr_mesh::tokenizer::{FaceCount, TokenSeq, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::PointCloud;
 
 use super::noise::kappa;
@@ -124,7 +124,7 @@ fn decode_row(row: &[f32], temperature: f64, rng: &mut impl Rng) -> u32 {
 fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
     let mut seen = std::collections::HashSet::new();
     let mut bad = Vec::new();
-    for (f, face) in tokens.chunks_exact(9).enumerate() {
+    for (f, face) in tokens.chunks_exact(TOKENS_PER_FACE).enumerate() {
         let mut v: [[u32; 3]; 3] =
             [[face[0], face[1], face[2]], [face[3], face[4], face[5]], [face[6], face[7], face[8]]];
         v.sort_unstable();
@@ -215,7 +215,7 @@ pub fn sample_tokens(
                 let mut p: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
                 if opts.remask_invalid {
                     for f in invalid_faces(&z) {
-                        p[f * 9..f * 9 + 9].fill(-1.0);
+                        p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].fill(-1.0);
                     }
                 }
                 let mut unsure: Vec<(f32, usize)> =

@@ -15,6 +15,7 @@
 
 use candle_core::{Device, Module, Tensor};
 use candle_nn::VarBuilder;
+use tssr_mesh::tokenizer::TOKENS_PER_FACE;
 
 use crate::config::Config;
 use crate::error::Result;
@@ -22,8 +23,8 @@ use crate::nn::layers::Linear;
 
 /// Frequencies of the sin/cos features of the face fraction u.
 pub const OCTAVES: usize = 6;
-/// Tokens per face (three vertices × z, y, x).
-const SLOTS: usize = 9;
+/// Slots of a face (three vertices × z, y, x).
+const SLOTS: usize = TOKENS_PER_FACE;
 /// Features per token: u, 2 · OCTAVES sin/cos of u, the slot one-hot, two of N.
 pub const FEATURES: usize = 1 + 2 * OCTAVES + SLOTS + 2;
 

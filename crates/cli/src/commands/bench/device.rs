@@ -6,7 +6,7 @@
 use anyhow::{ensure, Result};
 use candle_core::{Device, Tensor, D};
 use rand::SeedableRng;
-use tssr_kernels::attention::{plain_attention, AttnSpec, Window};
+use tssr_model::kernels::attention::{plain_attention, AttnSpec, Window};
 use tssr_model::nn::init::seeded_network;
 use tssr_model::train::batch::Batch;
 use tssr_model::train::optim::{AdamW, AdamWConfig};
@@ -80,15 +80,15 @@ pub fn run(a: Args) -> Result<()> {
         (
             "rms_norm",
             diff(
-                &tssr_kernels::ops::rms_norm::rms_norm(&x, &g, 1e-6)?,
-                &tssr_kernels::ops::rms_norm::rms_norm(&xd, &gd, 1e-6)?,
+                &tssr_model::kernels::ops::rms_norm::rms_norm(&x, &g, 1e-6)?,
+                &tssr_model::kernels::ops::rms_norm::rms_norm(&xd, &gd, 1e-6)?,
             )?,
         ),
         (
             "windowed_attention",
             // The CPU runs the fused kernel, the device candle's ops: the two implementations agree.
             diff(
-                &tssr_kernels::attention::attention(&qkv[0], &qkv[1], &qkv[2], &spec)?,
+                &tssr_model::kernels::attention::attention(&qkv[0], &qkv[1], &qkv[2], &spec)?,
                 &plain_attention(&qkvd[0], &qkvd[1], &qkvd[2], &spec)?,
             )?,
         ),

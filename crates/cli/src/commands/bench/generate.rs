@@ -8,12 +8,12 @@ use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_model::ar::decode::{decode as ar_decode, ArOptions};
 use tssr_model::ar::ArNet;
-use tssr_model::arch::matched_config;
+use tssr_model::matched_config;
 use tssr_model::nn::init::seeded;
-use tssr_model::params::parameter_counts;
+use tssr_model::parameter_counts;
 use tssr_model::tssr::network::TssrNet;
 use tssr_model::tssr::sampler::{cloud_tensor, sample_tokens};
-use tssr_model::tssr::SamplerOptions;
+use tssr_model::SamplerOptions;
 
 use super::util::median_s;
 use crate::args::checkpoint::{DeviceArg, BUILTIN_CONFIG};

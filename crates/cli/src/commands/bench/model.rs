@@ -8,11 +8,11 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
 use tssr_model::nn::encoder::Task;
+use tssr_model::nn::flops;
 use tssr_model::train::batch::Batch;
 use tssr_model::train::optim::{AdamW, AdamWConfig};
 use tssr_model::tssr::network::TssrNet;
 use tssr_model::tssr::{train_step_phased, StepPhases, TrainOptions};
-use tssr_model::{nn::flops, params};
 
 use super::util::{make_batch, median_s, middle, peak_rss_mib, StepInputs};
 use crate::args::config::resolve_config;
@@ -76,7 +76,7 @@ fn median_phases_ms(runs: &[StepPhases]) -> serde_json::Value {
 pub fn run(a: Args) -> Result<()> {
     let cfg = resolve_config(&a.config)?;
     anyhow::ensure!(a.batch > 0 && a.repeats > 0, "--batch and --repeats must be at least 1");
-    let counts = params::parameter_counts(&cfg)?;
+    let counts = tssr_model::parameter_counts(&cfg)?;
     let peak = matmul_peak(1024)?;
     let dev = a.device.open()?;
     let varmap = VarMap::new();

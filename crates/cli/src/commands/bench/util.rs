@@ -5,7 +5,7 @@ use std::time::Instant;
 use anyhow::Result;
 use candle_core::{Device, Tensor};
 use tssr_mesh::pointcloud::sample_points;
-use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab};
+use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::Mesh;
 use tssr_model::nn::encoder::Task;
 use tssr_model::train::batch::Batch;
@@ -72,7 +72,7 @@ pub fn make_batch(cfg: &tssr_model::Config, faces: usize, batch: usize, device: 
     let mesh = dense_sphere(rings, 2 * rings, 0.05);
     let t = tokenize(&mesh, &TokenizerOptions { vocab, up: UpAxis::Z, normalize: true })?;
     anyhow::ensure!(t.tokens.num_faces() >= faces, "bench mesh too small for {faces} faces");
-    let seq = TokenSeq::new(t.tokens.as_slice()[..9 * faces].to_vec())?;
+    let seq = TokenSeq::new(t.tokens.as_slice()[..TOKENS_PER_FACE * faces].to_vec())?;
     let cloud = sample_points(&mesh, cfg.points, 0)?;
     let items: Vec<(&TokenSeq, &tssr_mesh::PointCloud)> = (0..batch).map(|_| (&seq, &cloud)).collect();
     Ok(Batch::new(&items, vocab, device)?)
