@@ -22,11 +22,15 @@ pub const OPTIMIZER_PREFIX: &str = "optim.";
 /// What a checkpoint file holds, read from its header only.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct CheckpointInfo {
+    /// The stored network config.
     pub config: Config,
     /// Other metadata (e.g. the training step), as stored.
     pub metadata: BTreeMap<String, String>,
+    /// Tensors in the file.
     pub tensors: usize,
+    /// Elements over all tensors (optimiser state included, if any).
     pub parameters: usize,
+    /// File size in bytes.
     pub bytes: u64,
 }
 

@@ -24,10 +24,14 @@ pub enum Arch {
     /// The autoregressive baseline (MeshAnything / BPT family): a causal decoder of `layers`
     /// blocks at width `d_model` with cross-attention to the same point encoder's latents
     /// ([`crate::ar`]).
-    Ar { layers: usize },
+    Ar {
+        /// L: decoder blocks (method.md §7).
+        layers: usize,
+    },
 }
 
 impl Arch {
+    /// Whether this is the TSSR denoiser (the default).
     pub fn is_tssr(&self) -> bool {
         *self == Arch::Tssr
     }
@@ -37,8 +41,11 @@ impl Arch {
 /// `None` is full attention.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Windows {
+    /// Window of the token level.
     pub token: Option<usize>,
+    /// Window of the vertex level.
     pub vertex: Option<usize>,
+    /// Window of the face level.
     pub face: Option<usize>,
 }
 
@@ -56,6 +63,7 @@ pub struct Config {
     pub bins: u32,
     /// d: width of the hourglass.
     pub d_model: usize,
+    /// Attention heads of every attention layer (the point encoder's included).
     pub heads: usize,
     /// [a, b, c]: a/2 token blocks down and up, b/2 vertex blocks down and up, c face blocks.
     pub depth: [usize; 3],
@@ -69,14 +77,19 @@ pub struct Config {
     pub points: usize,
     /// Self-attention layers of the point encoder after its cross-attention layer.
     pub encoder_layers: usize,
+    /// Octaves of the Fourier features of the point positions.
     pub fourier_octaves: usize,
+    /// Position encoding of the hourglass levels (the AR baseline always uses 1-D RoPE).
     pub rope: RopeKind,
+    /// θ: base of the RoPE frequencies.
     pub rope_theta: f64,
     /// Level cross-attention (TSSR's addition; an ablation switch).
     pub level_cross_attention: bool,
+    /// Local attention windows per hourglass level (self- and level cross-attention; TSSR only).
     pub windows: Windows,
     /// Largest face count the model is trained and sampled for.
     pub max_faces: usize,
+    /// ε of every RMSNorm (and qk-norm).
     pub norm_eps: f64,
     /// Absolute per-token signals added to the token embedding: face fraction (f + ½)/N, slot
     /// i mod 9 and N ([`crate::tssr::signals`]; tssr's addition, off in every preset, TSSR only).
@@ -155,6 +168,7 @@ impl Config {
         }
     }
 
+    /// Names of the presets [`Config::preset`] knows.
     pub const PRESETS: [&'static str; 3] = ["tiny", "small", "paper"];
 
     /// A very small network for unit tests (windows of 1 and 2 faces, condition every 2nd block).

@@ -15,6 +15,7 @@ pub enum DeviceChoice {
     /// CUDA device 0 when the binary was built with CUDA and it answers, else the CPU.
     #[default]
     Auto,
+    /// The CPU.
     Cpu,
     /// A CUDA device by ordinal.
     Cuda(usize),
@@ -53,7 +54,9 @@ pub const fn built_with_cuda() -> bool {
 /// An opened device and a line for the log saying which it is and why.
 #[derive(Clone, Debug)]
 pub struct Opened {
+    /// The device.
     pub device: Device,
+    /// Which device it is and why, for the log.
     pub description: String,
 }
 

@@ -33,6 +33,7 @@ pub enum FaceStrategy {
 }
 
 impl FaceStrategy {
+    /// The strategy's short name (`s1`, `s2`, `s3`).
     pub fn name(self) -> &'static str {
         match self {
             FaceStrategy::S1 => "s1",
@@ -58,9 +59,11 @@ impl FaceStrategy {
 /// One test mesh.
 #[derive(Clone, Debug)]
 pub struct Case {
+    /// The case's name (in reports and file names).
     pub name: String,
     /// The ground truth, in its file's frame.
     pub mesh: Mesh,
+    /// Up axis of the mesh's frame.
     pub up: UpAxis,
 }
 
@@ -68,7 +71,10 @@ pub struct Case {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum HeldOut {
     /// Test shapes [`test_seed`]`(first..)`: reported metrics, the demo.
-    Test { first: u64 },
+    Test {
+        /// Index of the first test shape.
+        first: u64,
+    },
     /// Validation shapes [`validation_seed`]`(0..)`: sampler tuning.
     Validation,
 }
@@ -127,14 +133,19 @@ pub fn folder_cases(
 /// The measures of one output.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
+    /// The case's name.
     pub name: String,
+    /// Faces of the ground truth after tokenization at the model's V.
     pub gt_faces: usize,
+    /// Faces asked of the model (by the face-count strategy).
     pub faces_asked: usize,
     /// Faces left after decoding and welding.
     pub faces_out: usize,
     /// `None` when every face collapsed or has zero area (counted as a failure in the summary).
     pub metrics: Option<Metrics>,
+    /// Topology report of the output (method.md §6).
     pub topology: TopologyReport,
+    /// Wall time of the generation, seconds.
     pub seconds: f64,
 }
 
@@ -147,18 +158,24 @@ impl Row {
 
 /// Everything about one evaluated case (for renders and files).
 pub struct Outcome {
+    /// The measures.
     pub row: Row,
+    /// The model's input for the case.
     pub condition: Condition,
+    /// What the model produced.
     pub generation: Generation,
 }
 
 /// Evaluation settings.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct EvalOptions {
+    /// How many faces to ask for.
     pub strategy: FaceStrategy,
+    /// Sampler settings (its seed is derived per case).
     pub sampler: SamplerOptions,
     /// Seed of the point clouds, the S2 draws and the metric samples; case `i` uses `derive(seed, ·, i)`.
     pub seed: u64,
+    /// n: points sampled on each surface for the metrics (method.md §6).
     pub metric_points: usize,
 }
 
@@ -199,16 +216,22 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
 /// Means and medians over a set of rows.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
+    /// Rows summarised.
     pub meshes: usize,
-    /// Outputs where every face collapsed (no metrics; counted as F1 = NC = 0 in the medians and
-    /// left out of the distance means).
+    /// Outputs where every face collapsed (no metrics; counted as F1 = NC = 0 in the means and
+    /// medians, left out of the distance statistics).
     pub empty: usize,
+    /// Means of the metrics over the rows.
     pub mean: Metrics,
+    /// Medians of the metrics over the rows.
     pub median: Metrics,
     /// Share of outputs with no degenerate and no non-manifold faces.
     pub clean: f64,
+    /// Share of watertight outputs.
     pub watertight: f64,
+    /// Mean over the rows of faces out / faces asked.
     pub faces_out_over_asked: f64,
+    /// Mean generation wall time per mesh, seconds.
     pub seconds_per_mesh: f64,
 }
 
@@ -232,6 +255,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Summarise the rows of an evaluation.
 pub fn summarize(rows: &[Row]) -> Summary {
     let n = rows.len().max(1) as f64;
     let ok: Vec<&Metrics> = rows.iter().filter_map(|r| r.metrics.as_ref()).collect();

@@ -29,7 +29,9 @@ use crate::tssr::sampler::{SamplerOptions, StepReport};
 /// the unit frame back onto the input.
 #[derive(Clone, Debug)]
 pub struct Condition {
+    /// The model's input points with normals, in the unit frame.
     pub cloud: PointCloud,
+    /// The frame that maps the unit frame back onto the input's.
     pub frame: Frame,
 }
 
@@ -117,16 +119,20 @@ impl Model {
         Ok(Model { net, metadata: loaded.metadata })
     }
 
+    /// A model of a network in memory (no metadata).
     pub fn from_network(net: Network) -> Model {
         Model { net, metadata: BTreeMap::new() }
     }
 
+    /// The network's config.
     pub fn config(&self) -> &Config {
         self.net.config()
     }
+    /// The network.
     pub fn network(&self) -> &Network {
         &self.net
     }
+    /// The checkpoint's metadata besides its config (empty for a network in memory).
     pub fn metadata(&self) -> &BTreeMap<String, String> {
         &self.metadata
     }

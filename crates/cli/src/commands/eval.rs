@@ -64,6 +64,14 @@ pub struct Args {
     /// Name of the method in the tables.
     #[arg(long, default_value = "TSSR (tssr)")]
     label: String,
+    /// Procedural and validation shapes (and a directory's meshes): at most this many faces
+    /// (default: the run's training limit), e.g. to compare models trained to different limits on
+    /// the same shapes. At most the model's max_faces.
+    #[arg(long)]
+    max_faces: Option<usize>,
+    /// Procedural and validation shapes: yaw none, quarter or free (default: the run's).
+    #[arg(long)]
+    yaw: Option<tssr_mesh::shapes::Yaw>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -76,7 +84,14 @@ pub fn run(a: Args) -> Result<()> {
     let opts_sampler = a.sampler.options(a.seed)?;
     anyhow::ensure!(a.metric_points > 0, "--metric-points must be at least 1");
     let model = a.checkpoint.load()?;
-    let (shapes, settings) = trained_distribution(&model);
+    let (mut shapes, settings) = trained_distribution(&model);
+    if let Some(m) = a.max_faces {
+        model.check_faces(tssr_mesh::tokenizer::FaceCount::new(m)?).map_err(|e| anyhow::anyhow!("--max-faces: {e}"))?;
+        shapes.max_faces = m;
+    }
+    if let Some(y) = a.yaw {
+        shapes.yaw = y;
+    }
     let strategy = match a.strategy {
         StrategyArg::S1 => FaceStrategy::S1,
         StrategyArg::S2 => FaceStrategy::S2,

@@ -23,6 +23,7 @@ pub struct ArOptions {
     pub temperature: f64,
     /// Sample among the k most likely classes only (0: all).
     pub top_k: usize,
+    /// Seed of the sampler's draws.
     pub seed: u64,
 }
 

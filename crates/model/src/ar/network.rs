@@ -68,10 +68,12 @@ pub struct ArNet {
     pub(crate) blocks: Vec<ArBlock>,
     pub(crate) norm: RmsNorm,
     pub(crate) head: Linear,
+    /// The Perceiver point encoder (method.md §3).
     pub encoder: PointEncoder,
 }
 
 impl ArNet {
+    /// The decoder an `Arch::Ar` config describes, its weights from `vb`.
     pub fn new(cfg: &Config, vb: VarBuilder) -> Result<ArNet> {
         cfg.validate()?;
         let Arch::Ar { layers } = cfg.arch else {
@@ -90,10 +92,12 @@ impl ArNet {
         })
     }
 
+    /// The config it was built from.
     pub fn config(&self) -> &Config {
         &self.cfg
     }
 
+    /// The device its weights are on.
     pub fn device(&self) -> &Device {
         self.embed.embeddings().device()
     }

@@ -23,6 +23,7 @@ pub struct FolderItem {
 /// What a scan found.
 #[derive(Clone, Debug, Default)]
 pub struct FolderScan {
+    /// The usable meshes of the kept split, in sorted path order.
     pub items: Vec<FolderItem>,
     /// Files whose tokenized face count is over the limit (skipped).
     pub over_limit: usize,
@@ -50,9 +51,15 @@ pub fn is_held_out(name: &str, every: u64) -> bool {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Split {
     /// The training part: every file but the held-out 1 in `every` (`every = 0`: all files).
-    Training { every: u64 },
+    Training {
+        /// About 1 in this many files is held out (0: none).
+        every: u64,
+    },
     /// The held-out part only (evaluation).
-    HeldOut { every: u64 },
+    HeldOut {
+        /// About 1 in this many files is held out (0: none).
+        every: u64,
+    },
 }
 
 impl Split {

@@ -60,7 +60,9 @@ impl Source {
 /// the first `steps` steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Curriculum {
+    /// The face limit at step 0.
     pub start_faces: usize,
+    /// Steps over which the limit grows to `max_faces`.
     pub steps: u64,
 }
 
@@ -68,17 +70,21 @@ pub struct Curriculum {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataOptions {
+    /// Where items come from (procedural shapes and/or folders).
     pub sources: Vec<Source>,
     /// Up axis of the folder meshes (procedural shapes are built z up).
     pub up: UpAxis,
     /// Procedural families to draw from (empty: all).
     pub families: Vec<Family>,
+    /// The fewest faces of a procedural shape (and the curriculum's lowest limit).
     pub min_faces: usize,
     /// The most faces an item may have (after tokenization).
     pub max_faces: usize,
+    /// An optional face-count curriculum (`None`: `max_faces` from the start).
     pub curriculum: Option<Curriculum>,
     /// Share of items taken from folders when procedural shapes are mixed in.
     pub folder_share: f64,
+    /// What augmentation may do to each item.
     pub augmentation: Augmentation,
     /// About 1 in this many folder files is held out of training (see `is_held_out`); 0: none.
     pub holdout_every: u64,
@@ -109,6 +115,7 @@ impl Default for DataOptions {
 /// One training item.
 #[derive(Clone, Debug)]
 pub struct Item {
+    /// The GT token sequence.
     pub tokens: TokenSeq,
     /// `points` samples of the augmented surface in the tokenizer's unit frame, with normals.
     pub cloud: PointCloud,
@@ -174,6 +181,7 @@ impl Dataset {
         Ok((ds, scans))
     }
 
+    /// The options the stream was built from.
     pub fn options(&self) -> &DataOptions {
         &self.opts
     }

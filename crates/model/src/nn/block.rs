@@ -12,7 +12,9 @@ use tssr_kernels::attention::{attention, AttnSpec, Window};
 /// One side of an attention: the sequence's rotary table and key-padding mask (`[B, S]` u8, 1 = real).
 #[derive(Clone, Copy)]
 pub struct Side<'a> {
+    /// Rotary table of the sequence's positions (`None`: no positions).
     pub rope: Option<&'a RopeTable>,
+    /// Key-padding mask (`None`: every position is real).
     pub mask: Option<&'a Tensor>,
 }
 
@@ -37,6 +39,7 @@ pub struct Attention {
 }
 
 impl Attention {
+    /// Width `d` (queries and output), memory width `d_mem`, with or without qk-norm of ε `eps`.
     pub fn new(d: usize, d_mem: usize, heads: usize, qk_norm: bool, eps: f64, vb: VarBuilder) -> Result<Attention> {
         let hd = d / heads;
         let (q_norm, k_norm) = if qk_norm {
@@ -128,6 +131,7 @@ pub struct Memory<'a> {
 }
 
 impl<'a> Memory<'a> {
+    /// The neighbouring level (if any), its window and the context.
     pub fn new(level: Option<(&'a Tensor, Side<'a>)>, level_window: Option<Window>, context: &'a Tensor) -> Memory<'a> {
         Memory { level, level_window, context }
     }
@@ -145,6 +149,7 @@ pub struct Block {
 }
 
 impl Block {
+    /// A block of `cfg`, with condition cross-attention if `with_condition`.
     pub fn new(cfg: &Config, with_condition: bool, vb: VarBuilder) -> Result<Block> {
         let (d, h, eps) = (cfg.d_model, cfg.heads, cfg.norm_eps);
         let level = if cfg.level_cross_attention {
@@ -167,6 +172,7 @@ impl Block {
         })
     }
 
+    /// x `[B, S, d]` with its own positions and padding `me` and self-attention window → `[B, S, d]`.
     pub fn forward(&self, x: &Tensor, me: Side, window: Option<Window>, mem: &Memory) -> Result<Tensor> {
         // (1) bidirectional self-attention, qk-norm then multi-level RoPE
         let h = self.n1.forward(x)?;
@@ -201,6 +207,7 @@ impl Stack {
         Ok(Stack { blocks, norm: RmsNorm::new(cfg.d_model, cfg.norm_eps, vb.pp("norm"))? })
     }
 
+    /// The blocks in order on x `[B, S, d]`, then the final RMSNorm.
     pub fn forward(&self, x: &Tensor, me: Side, window: Option<Window>, mem: &Memory) -> Result<Tensor> {
         let mut x = x.clone();
         for b in &self.blocks {

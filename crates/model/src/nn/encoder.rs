@@ -64,6 +64,7 @@ pub struct PointEncoder {
 }
 
 impl PointEncoder {
+    /// The encoder `cfg` describes, its weights from `vb`.
     pub fn new(cfg: &Config, vb: VarBuilder) -> Result<PointEncoder> {
         let n_in = 3 + 3 * 2 * cfg.fourier_octaves + 3;
         let latents = vb.get_with_hints(
@@ -115,6 +116,7 @@ pub struct TimeEmbedding {
 }
 
 impl TimeEmbedding {
+    /// An embedding of width `dim`.
     pub fn new(dim: usize, vb: VarBuilder) -> Result<TimeEmbedding> {
         Ok(TimeEmbedding { l1: Linear::new(dim, dim, vb.pp("l1"))?, l2: Linear::new(dim, dim, vb.pp("l2"))?, dim })
     }
@@ -137,12 +139,14 @@ impl TimeEmbedding {
 /// The context tokens: point latents, then the time token, then the flag token.
 #[derive(Clone, Debug)]
 pub struct Context {
+    /// The Perceiver point encoder.
     pub encoder: PointEncoder,
     time: TimeEmbedding,
     flag: Embedding,
 }
 
 impl Context {
+    /// The context modules `cfg` describes, their weights from `vb`.
     pub fn new(cfg: &Config, vb: VarBuilder) -> Result<Context> {
         Ok(Context {
             encoder: PointEncoder::new(cfg, vb.pp("encoder"))?,

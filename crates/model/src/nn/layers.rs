@@ -16,6 +16,7 @@ pub struct RmsNorm {
 }
 
 impl RmsNorm {
+    /// A gain of `size` ones under `vb` (`weight`).
     pub fn new(size: usize, eps: f64, vb: VarBuilder) -> Result<RmsNorm> {
         let weight = vb.get_with_hints(size, "weight", candle_nn::Init::Const(1.0))?;
         Ok(RmsNorm { weight, eps })
@@ -83,6 +84,7 @@ pub struct SwiGlu {
 }
 
 impl SwiGlu {
+    /// Width `d`, hidden width `hidden`, no biases.
     pub fn new(d: usize, hidden: usize, vb: VarBuilder) -> Result<SwiGlu> {
         Ok(SwiGlu {
             gate: Linear::no_bias(d, hidden, vb.pp("gate"))?,

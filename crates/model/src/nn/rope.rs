@@ -83,13 +83,16 @@ fn rotate(x: &Tensor, cos: &Tensor, sin: &Tensor) -> Result<Tensor> {
 /// cos and sin tables `[len, hd]` for one level (each angle repeated for both halves).
 #[derive(Clone, Debug)]
 pub struct RopeTable {
+    /// cos of the angles, `[len, hd]`.
     pub cos: Tensor,
+    /// sin of the angles, `[len, hd]`.
     pub sin: Tensor,
     /// The same tables on the host, for the fused CPU kernel.
     host: HostTable,
 }
 
 impl RopeTable {
+    /// Tables for positions `0..len` of `level` with head size `hd` and base `theta`.
     pub fn new(kind: RopeKind, level: Level, len: usize, hd: usize, theta: f64, device: &Device) -> Result<RopeTable> {
         let chunks = layout(kind, level, hd);
         let mut cos = Vec::with_capacity(len * hd);
@@ -134,10 +137,12 @@ impl RopeTable {
         rotate(x, &self.cos.narrow(0, first, s)?, &self.sin.narrow(0, first, s)?)
     }
 
+    /// Positions in the table.
     pub fn len(&self) -> usize {
         self.cos.dims()[0]
     }
 
+    /// Whether the table has no positions.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

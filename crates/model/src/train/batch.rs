@@ -11,14 +11,18 @@ use crate::error::{ModelError, Result};
 /// token index `offsets[m]` (in the `[B·S]` layout) and belongs to group `gid[m]`, of `counts[g]` members.
 #[derive(Clone, Debug, Default)]
 pub struct Groups {
+    /// Per member: flat token index of its corner's first token.
     pub offsets: Vec<u32>,
+    /// Per member: its group.
     pub gid: Vec<u32>,
+    /// Per group: its member count.
     pub counts: Vec<u32>,
 }
 
 /// Sequences padded with `[PAD]` to the longest, plus per-item point clouds `[B, P, 6]`.
 #[derive(Clone, Debug)]
 pub struct Batch {
+    /// B: items in the batch.
     pub b: usize,
     /// Tokens per item (9 × the largest face count).
     pub s: usize,
@@ -28,6 +32,7 @@ pub struct Batch {
     pub valid: Vec<bool>,
     /// `[B, P, 6]`: xyz and normal.
     pub points: Tensor,
+    /// Shared-vertex groups of the connection loss.
     pub groups: Groups,
 }
 

@@ -13,10 +13,15 @@ use tssr_kernels::ops::adamw::{self, AdamWStep};
 /// Optimiser settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdamWConfig {
+    /// Peak learning rate (after the warm-up).
     pub lr: f64,
+    /// β₁: decay of the first-moment (mean) estimate.
     pub beta1: f64,
+    /// β₂: decay of the second-moment estimate.
     pub beta2: f64,
+    /// ε added to the root of the second moment.
     pub eps: f64,
+    /// Decoupled weight decay: each step scales the weights by 1 − lr · weight_decay.
     pub weight_decay: f64,
     /// Linear warm-up steps: lr · min(1, (step + 1) / warmup).
     pub warmup: u64,
@@ -31,8 +36,11 @@ pub struct AdamWConfig {
 /// and stays there.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Cooldown {
+    /// Last step at the full learning rate.
     pub start: u64,
+    /// Step from which the learning rate stays at its final value.
     pub end: u64,
+    /// Final learning rate as a fraction of `lr`.
     pub final_fraction: f64,
 }
 
@@ -73,6 +81,7 @@ pub struct AdamW {
 }
 
 impl AdamW {
+    /// An optimiser over every variable of `varmap`, moments zero, at step 0.
     pub fn new(varmap: &VarMap, cfg: AdamWConfig) -> Result<AdamW> {
         let data = varmap.data().lock().expect("varmap lock");
         let mut named: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();

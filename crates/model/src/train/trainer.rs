@@ -35,9 +35,13 @@ const KEY_WALL: &str = "train_wall_s";
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainSettings {
+    /// Seed from which the initial weights, the batches, the noise and the validation shapes derive.
     pub seed: u64,
+    /// The data stream.
     pub data: DataOptions,
+    /// The optimiser and its learning-rate schedule.
     pub optim: AdamWConfig,
+    /// Which losses a step uses (the ablation switches).
     pub losses: TrainOptions,
     /// Held-out validation shapes scored by [`Trainer::validate`].
     pub validation_items: usize,
@@ -147,15 +151,19 @@ impl Trainer {
         Ok(t)
     }
 
+    /// The network's config.
     pub fn config(&self) -> &Config {
         &self.config
     }
+    /// The run's settings.
     pub fn settings(&self) -> &TrainSettings {
         &self.settings
     }
+    /// The network being trained.
     pub fn net(&self) -> &Network {
         &self.net
     }
+    /// The trained variables, by name.
     pub fn varmap(&self) -> &VarMap {
         &self.varmap
     }

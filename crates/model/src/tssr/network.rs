@@ -28,6 +28,7 @@ pub struct Output {
 
 /// Per-level masks and rotary tables for one sequence length (built once per batch shape).
 pub struct LevelInputs {
+    /// Rotary tables of the token, vertex and face levels.
     pub ropes: [RopeTable; 3],
     /// `[B, S_level]` u8 key-padding masks (1 = real), or `None` without padding.
     pub masks: [Option<Tensor>; 3],
@@ -92,10 +93,12 @@ pub struct TssrNet {
     head: Linear,
     classifier: [Linear; 3],
     signals: Option<PositionSignals>,
+    /// The context modules: point encoder, time and flag embeddings.
     pub context: Context,
 }
 
 impl TssrNet {
+    /// The denoiser a TSSR config describes, its weights from `vb`.
     pub fn new(cfg: &Config, vb: VarBuilder) -> Result<TssrNet> {
         cfg.validate()?;
         if !cfg.arch.is_tssr() {
@@ -131,10 +134,12 @@ impl TssrNet {
         })
     }
 
+    /// The config it was built from.
     pub fn config(&self) -> &Config {
         &self.cfg
     }
 
+    /// The device its weights are on.
     pub fn device(&self) -> &Device {
         self.embed.embeddings().device()
     }

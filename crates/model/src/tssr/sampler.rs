@@ -28,6 +28,7 @@ pub enum Method {
 /// Sampler settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SamplerOptions {
+    /// Which sampler runs.
     pub method: Method,
     /// T: denoising steps.
     pub steps: usize,
@@ -79,6 +80,7 @@ impl Default for SamplerOptions {
 pub struct StepReport<'a> {
     /// 0-based step index k.
     pub step: usize,
+    /// Steps planned in all (T).
     pub steps: usize,
     /// The sequence after the step: the refiner's answer z before re-masking (hybrid), or the partly
     /// unmasked x with [MASK] still in it (mask-only).

@@ -19,6 +19,7 @@ use crate::tssr::network::{LevelInputs, TssrNet};
 pub struct TrainOptions {
     /// L_connection on (λ_conn = `lambda_connection`).
     pub connection_loss: bool,
+    /// λ_conn: weight of L_connection in L (method.md §4).
     pub lambda_connection: f64,
     /// The refiner pass, L_uniform and L_φ (off: a mask-only model).
     pub refiner: bool,
