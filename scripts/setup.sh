@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set-up for a fresh machine: a Rust toolchain (stable, >= 1.85) with rustfmt and clippy.
+# Set-up for a fresh machine: a Rust toolchain (stable, >= 1.89) with rustfmt and clippy.
 # Nothing else is needed: every dependency is a crate fetched by cargo from crates.io.
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then

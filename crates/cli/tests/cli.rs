@@ -1,20 +1,11 @@
 //! The CLI contract: outputs, JSON keys, exit codes (0 ok, 1 runtime error, 2 usage error), clear
 //! errors naming the file, and no output file written on failure.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn tssr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tssr")).args(args).output().expect("run tssr")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{s, stderr, train_micro, tssr};
 
 /// A closed tetrahedron as an OBJ file (y up).
 fn tetra_obj(dir: &Path) -> PathBuf {
@@ -130,53 +121,6 @@ fn sample_shapes_render() {
     let o = tssr(&["render", s(&objs[0]), "--points", s(&pts), "--wire", "--views", "2", "--out", s(&png)]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
-}
-
-/// A micro config: the whole train → generate → eval path in seconds.
-const MICRO: &str = r#"
-name = "micro-test"
-bins = 32
-d_model = 32
-heads = 2
-depth = [2, 2, 2]
-condition_interval = 1
-ctx_dim = 32
-latents = 8
-points = 256
-encoder_layers = 1
-fourier_octaves = 4
-rope = "multi_level"
-rope_theta = 10000.0
-level_cross_attention = true
-max_faces = 30
-norm_eps = 1e-6
-
-[windows]
-token = 8
-vertex = 16
-"#;
-
-/// Train the micro model for `steps` steps into `run`.
-fn train_micro(d: &Path, run: &Path, steps: &str, extra: &[&str]) -> Output {
-    let cfg = d.join("micro.toml");
-    std::fs::write(&cfg, MICRO).unwrap();
-    let mut args = vec!["train", "--out", s(run), "--steps", steps, "--checkpoint-every", "1", "--val-every", "2"];
-    args.extend_from_slice(extra);
-    if !extra.contains(&"--resume") {
-        args.extend_from_slice(&[
-            "--config",
-            s(&cfg),
-            "--data",
-            "procedural",
-            "--max-faces",
-            "20",
-            "--batch",
-            "2",
-            "--validation-items",
-            "2",
-        ]);
-    }
-    tssr(&args)
 }
 
 #[test]

@@ -52,8 +52,8 @@ fn temp_owner(file_name: &str) -> Option<u32> {
 }
 
 /// Whether process `pid` is alive (Linux: `/proc/PID` exists; elsewhere every pid counts as alive,
-/// so nothing is removed).
-fn alive(pid: u32) -> bool {
+/// so nothing is taken for stale).
+pub fn process_alive(pid: u32) -> bool {
     if pid == std::process::id() {
         return true;
     }
@@ -72,7 +72,7 @@ pub fn remove_stale_temps(dir: &Path) -> io::Result<Vec<std::path::PathBuf>> {
     for entry in fs::read_dir(dir)? {
         let path = entry?.path();
         let Some(name) = path.file_name().and_then(|n| n.to_str()) else { continue };
-        if temp_owner(name).is_some_and(|pid| !alive(pid)) && path.is_file() {
+        if temp_owner(name).is_some_and(|pid| !process_alive(pid)) && path.is_file() {
             fs::remove_file(&path)?;
             removed.push(path);
         }

@@ -223,7 +223,7 @@ impl Config {
 
     /// Whether the block with global index `i` has condition cross-attention.
     pub fn has_condition(&self, i: usize) -> bool {
-        i % self.condition_interval == 0
+        i.is_multiple_of(self.condition_interval)
     }
 
     /// Refuse a request for more faces than the model is trained and sampled for (the one place
@@ -244,16 +244,16 @@ impl Config {
         if !(2..=65_536).contains(&self.bins) {
             return bad(format!("bins must be in 2..=65536, got {}", self.bins));
         }
-        if self.heads == 0 || self.d_model % self.heads != 0 {
+        if self.heads == 0 || !self.d_model.is_multiple_of(self.heads) {
             return bad(format!("d_model ({}) must be a multiple of heads ({})", self.d_model, self.heads));
         }
-        if self.head_dim() % 2 != 0 || self.head_dim() < 6 {
+        if !self.head_dim().is_multiple_of(2) || self.head_dim() < 6 {
             return bad(format!("the head size d_model/heads = {} must be even and at least 6", self.head_dim()));
         }
-        if self.ctx_dim % self.heads != 0 {
+        if !self.ctx_dim.is_multiple_of(self.heads) {
             return bad(format!("ctx_dim ({}) must be a multiple of heads ({})", self.ctx_dim, self.heads));
         }
-        if self.depth[0] % 2 != 0 || self.depth[1] % 2 != 0 {
+        if !self.depth[0].is_multiple_of(2) || !self.depth[1].is_multiple_of(2) {
             return bad(format!("depth a and b must be even, got {:?}", self.depth));
         }
         if self.arch == (Arch::Ar { layers: 0 }) {

@@ -45,6 +45,7 @@ pub use params::{parameter_counts, parameter_shapes};
 pub use train::loss::{StepLosses, Validation};
 pub use train::optim::{AdamWConfig, Cooldown};
 pub use train::run_dir::{LogLine, RunDir};
+pub use train::schedule::{Schedule, ScheduleChange};
 pub use train::trainer::{TrainSettings, Trainer};
 pub use tssr::sampler::{Method, SamplerOptions, StepReport};
 pub use tssr::TrainOptions;

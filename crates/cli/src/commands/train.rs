@@ -15,7 +15,7 @@ use tssr_mesh::shapes::{Family, Yaw};
 use tssr_model::data::{Curriculum, DataOptions, Source};
 use tssr_model::TrainOptions;
 use tssr_model::{AdamWConfig, Cooldown};
-use tssr_model::{LogLine, RunDir};
+use tssr_model::{LogLine, RunDir, Schedule, ScheduleChange};
 use tssr_model::{TrainSettings, Trainer};
 
 use crate::args::config::resolve_config;
@@ -26,32 +26,34 @@ pub struct Args {
     /// Run directory (created; holds checkpoints, snapshots, log and plot).
     #[arg(long)]
     out: PathBuf,
-    /// Train until this many steps in total (a resumed run counts its earlier steps).
-    #[arg(long, default_value_t = 10_000)]
-    steps: u64,
-    /// Continue the run in --out from its checkpoint, with its stored settings.
+    /// Continue the run in --out from its checkpoint, with its stored settings and schedule.
     #[arg(long)]
     resume: bool,
-    /// Write the checkpoint every this many steps (and on Ctrl-C / SIGTERM, and at the end).
-    #[arg(long, default_value_t = 100)]
-    checkpoint_every: u64,
-    /// Keep a weights-only snapshot every this many steps (0: none).
-    #[arg(long, default_value_t = 1000)]
-    snapshot_every: u64,
-    /// Score the held-out validation shapes every this many steps (0: never).
-    #[arg(long, default_value_t = 250)]
-    val_every: u64,
+    // The schedule: stored with the run; with --resume each flag given changes it (said in the log).
+    /// Train until this many steps in total (a resumed run counts its earlier steps). Default: 10000.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Write the checkpoint every this many steps (and on Ctrl-C / SIGTERM, and at the end): a crash
+    /// loses at most this many steps. Default: 100.
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
+    /// Keep a weights-only snapshot every this many steps (0: none). Default: 1000.
+    #[arg(long)]
+    snapshot_every: Option<u64>,
+    /// Score the held-out validation shapes every this many steps (0: never). Default: 250.
+    #[arg(long)]
+    val_every: Option<u64>,
+    /// Print a plain log line every this many steps when stderr is not a terminal. Default: 25.
+    #[arg(long)]
+    log_every: Option<u64>,
+    /// Stop (with a checkpoint) after this many minutes of training in each invocation, even
+    /// before --steps; `--resume` continues.
+    #[arg(long)]
+    minutes: Option<f64>,
     /// Decay the learning rate linearly over the last STEPS steps before --steps, to FRACTION of it
     /// (default 0.1): `STEPS[:FRACTION]`. Allowed with --resume (it changes no earlier step).
     #[arg(long)]
     cooldown: Option<String>,
-    /// Print a plain log line every this many steps when stderr is not a terminal.
-    #[arg(long, default_value_t = 25)]
-    log_every: u64,
-    /// Stop (with a checkpoint) after this many minutes of training in this invocation, even
-    /// before --steps; `--resume` continues.
-    #[arg(long)]
-    minutes: Option<f64>,
     #[command(flatten)]
     device: crate::args::checkpoint::DeviceArg,
     #[command(flatten)]
@@ -241,13 +243,20 @@ fn parse_cooldown(spec: &str, end: u64) -> Result<Cooldown> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let change = ScheduleChange {
+        steps: a.steps,
+        checkpoint_every: a.checkpoint_every,
+        snapshot_every: a.snapshot_every,
+        val_every: a.val_every,
+        log_every: a.log_every,
+        minutes: a.minutes,
+    };
+    Schedule::default().with(&change)?; // refuse a bad flag before any work
     let mut run = RunDir::open(&a.out)?;
-    let ckpt = run.checkpoint();
-    if let Some(m) = a.minutes {
-        if !(m.is_finite() && m > 0.0) {
-            bail!("--minutes {m}: expected a positive number");
-        }
+    for p in run.removed_temps() {
+        eprintln!("removed {} (a temporary file left by a writer that was killed)", p.display());
     }
+    let ckpt = run.checkpoint();
     let device = a.device.open()?;
     let mut trainer = if a.resume {
         if !ckpt.exists() {
@@ -271,8 +280,15 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
     };
+    let (schedule, changed) = trainer.schedule().with(&change)?;
+    if a.resume {
+        for c in &changed {
+            eprintln!("schedule: {c}");
+        }
+    }
+    trainer.set_schedule(schedule)?;
     if let Some(spec) = &a.cooldown {
-        let c = parse_cooldown(spec, a.steps)?;
+        let c = parse_cooldown(spec, schedule.steps)?;
         // A cool-down may not rewrite steps already taken (resuming with the same one is fine).
         if c.start < trainer.step_count() && trainer.settings().optim.cooldown != Some(c) {
             bail!(
@@ -282,6 +298,13 @@ pub fn run(a: Args) -> Result<()> {
             );
         }
         trainer.set_cooldown(Some(c));
+    }
+    if let Some(c) = trainer.settings().optim.cooldown.filter(|c| c.end < schedule.steps) {
+        eprintln!(
+            "note: the run's cool-down ended at step {}, before --steps {}: the learning rate stays at {} of its peak \
+             (give --cooldown to plan another)",
+            c.end, schedule.steps, c.final_fraction
+        );
     }
     run.describe(&trainer)?;
     for (dir, scan) in trainer.scans() {
@@ -309,21 +332,37 @@ pub fn run(a: Args) -> Result<()> {
     }
 
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let bar = super::progress_bar(a.steps, "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]");
+    let bar =
+        super::progress_bar(schedule.steps, "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]");
     bar.set_position(start);
     eprintln!(
         "training {} ({} params) from step {start} to {}: {}",
         trainer.config().name,
         trainer.varmap().all_vars().iter().map(|v| v.elem_count()).sum::<usize>(),
-        a.steps,
+        schedule.steps,
         serde_json::to_string(&trainer.settings().data.sources)?
     );
     let session = Instant::now();
     let wall = |trainer: &Trainer| trainer.wall_before() + session.elapsed().as_secs_f64();
+    // A failed checkpoint write (a full disk, an I/O error) stops the run: the previous checkpoint
+    // is intact (writes are atomic), and training on without checkpoints would lose ever more work
+    // to the next crash, silently.
+    let mut saved_at = start;
+    let save = |run: &RunDir, trainer: &Trainer, saved_at: &mut u64| -> Result<()> {
+        run.save(trainer, session.elapsed().as_secs_f64()).with_context(|| {
+            let kept = match ckpt.exists() {
+                true => format!("{} still holds step {saved_at}", ckpt.display()),
+                false => "no checkpoint was written before".to_string(),
+            };
+            format!("cannot save step {}; {kept} (free space or fix the error, then --resume)", trainer.step_count())
+        })?;
+        *saved_at = trainer.step_count();
+        Ok(())
+    };
     let mut tok_rate = 0.0;
-    let budget = a.minutes.map(|m| m * 60.0);
+    let budget = schedule.minutes.map(|m| m * 60.0);
     let out_of_time = || budget.is_some_and(|b| session.elapsed().as_secs_f64() >= b);
-    while trainer.step_count() < a.steps && !stop.load(Ordering::Relaxed) && !out_of_time() {
+    while trainer.step_count() < schedule.steps && !stop.load(Ordering::Relaxed) && !out_of_time() {
         let face_limit = trainer.face_limit();
         let t0 = Instant::now();
         let l = trainer.step()?;
@@ -347,7 +386,7 @@ pub fn run(a: Args) -> Result<()> {
             face_limit: Some(face_limit),
             ..Default::default()
         };
-        if a.val_every > 0 && step % a.val_every == 0 {
+        if schedule.val_every > 0 && step % schedule.val_every == 0 {
             let v = trainer.validation()?;
             line.val_mask_loss = Some(v.mask_loss);
             line.val_masked_accuracy = Some(v.masked_accuracy);
@@ -360,25 +399,25 @@ pub fn run(a: Args) -> Result<()> {
         );
         bar.set_position(step);
         bar.set_message(msg.clone());
-        if !tty && (step % a.log_every == 0 || validated.0.is_some()) {
+        if !tty && (step % schedule.log_every == 0 || validated.0.is_some()) {
             let val = match validated {
                 (Some(vl), Some(va)) => format!("  val {vl:.3} acc {va:.3}"),
                 _ => String::new(),
             };
-            eprintln!("step {step}/{} {msg} faces≤{face_limit} {:.0}s{val}", a.steps, wall(&trainer));
+            eprintln!("step {step}/{} {msg} faces≤{face_limit} {:.0}s{val}", schedule.steps, wall(&trainer));
         }
-        if step % a.checkpoint_every == 0 {
-            run.save(&trainer, session.elapsed().as_secs_f64())?;
+        if step % schedule.checkpoint_every == 0 {
+            save(&run, &trainer, &mut saved_at)?;
         }
-        if a.snapshot_every > 0 && step % a.snapshot_every == 0 {
+        if schedule.snapshot_every > 0 && step % schedule.snapshot_every == 0 {
             run.snapshot(&trainer, session.elapsed().as_secs_f64())?;
         }
     }
-    run.save(&trainer, session.elapsed().as_secs_f64())?;
+    save(&run, &trainer, &mut saved_at)?;
     bar.finish_and_clear();
     let why = if stop.load(Ordering::Relaxed) {
         "interrupted"
-    } else if trainer.step_count() < a.steps {
+    } else if trainer.step_count() < schedule.steps {
         "out of --minutes"
     } else {
         "done"

@@ -22,7 +22,7 @@ fn fused_applies(x: &Tensor) -> bool {
 /// Values per parallel task for `len` values in rows of `n` (whole rows, about 32k values), or an
 /// error naming `op` when `len` is not a whole number of rows.
 fn row_chunk(op: &str, len: usize, n: usize) -> candle_core::Result<usize> {
-    if n == 0 || len % n != 0 {
+    if n == 0 || !len.is_multiple_of(n) {
         candle_core::bail!("{op}: {len} values are not rows of {n}");
     }
     Ok(rows_per_task(n) * n)

@@ -372,7 +372,7 @@ impl Reader<'_> {
             }
             let triangles: Vec<[u32; 3]> = match mode {
                 Mode::Triangles => {
-                    if indices.len() % 3 != 0 {
+                    if !indices.len().is_multiple_of(3) {
                         return Err(what(format_args!("{} indices for triangles, not a multiple of 3", indices.len())));
                     }
                     indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
@@ -656,7 +656,7 @@ pub(super) fn write_glb(w: &mut dyn Write, mesh: &Mesh) -> io::Result<()> {
         "buffers": [{ "byteLength": pos_len + idx_len }],
     });
     let mut json = doc.to_string().into_bytes();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let bin_len = pos_len + idx_len; // a multiple of 4 already

@@ -56,7 +56,7 @@ pub struct TokenSeq(Vec<u32>);
 impl TokenSeq {
     /// Wrap ids; errors unless the length is a multiple of 9.
     pub fn new(tokens: Vec<u32>) -> Result<TokenSeq> {
-        if tokens.len() % TOKENS_PER_FACE != 0 {
+        if !tokens.len().is_multiple_of(TOKENS_PER_FACE) {
             return Err(MeshError::Invalid(format!(
                 "a token sequence must be a whole number of faces (a multiple of 9 tokens), got {} tokens",
                 tokens.len()

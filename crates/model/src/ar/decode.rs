@@ -131,7 +131,7 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
             break;
         }
         tokens.push(next);
-        if tokens.len() % TOKENS_PER_FACE == 0 {
+        if tokens.len().is_multiple_of(TOKENS_PER_FACE) {
             on_face(tokens.len() / TOKENS_PER_FACE);
         }
         input = next;

@@ -44,7 +44,7 @@ pub fn is_held_out(name: &str, every: u64) -> bool {
     for b in name.bytes() {
         h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
     }
-    h % every == 0
+    h.is_multiple_of(every)
 }
 
 /// Which part of a folder's split a scan keeps (see [`is_held_out`]).

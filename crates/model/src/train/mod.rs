@@ -5,4 +5,5 @@ pub mod batch;
 pub mod loss;
 pub mod optim;
 pub mod run_dir;
+pub mod schedule;
 pub mod trainer;

@@ -4,13 +4,17 @@
 //! - `log.jsonl`: one [`LogLine`] per step, cut back to the checkpoint's step on resume, so a step is
 //!   logged once however often the run was interrupted;
 //! - `loss.png`: the loss curves, redrawn at every checkpoint;
-//! - `run.json`: the config and settings, for people.
+//! - `run.json`: the config and settings, for people;
+//! - `lock`: locked (`flock`) by the process training in it, with its pid: a second `tssr train` on
+//!   the same directory is refused while the first runs; the kernel drops the lock when it dies.
+//!
+//! Opening it also removes the temporary files that a writer killed mid-write left behind.
 
 use std::fs::File;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use tssr_mesh::atomic::write_bytes_atomic;
+use tssr_mesh::atomic::{remove_stale_temps, write_bytes_atomic};
 use tssr_mesh::render::{line_chart, Series};
 
 use crate::error::{ModelError, Result};
@@ -20,18 +24,35 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> ModelError {
     ModelError::Io { path: path.display().to_string(), error: std::io::Error::other(e.to_string()) }
 }
 
-/// An open run directory.
+/// An open run directory, locked for this process until dropped.
 pub struct RunDir {
     dir: PathBuf,
     log: Vec<LogLine>,
     log_file: Option<File>,
+    /// Temporary files of dead writers removed when it was opened.
+    removed: Vec<PathBuf>,
+    /// The locked `lock` file (unlocked when this closes it).
+    _lock: File,
 }
 
 impl RunDir {
-    /// Create (or open) the directory `dir`.
+    /// Create (or open) the directory `dir` and lock it; remove dead writers' temporary files. A
+    /// directory locked by a live process is refused, naming it.
     pub fn open(dir: &Path) -> Result<RunDir> {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        Ok(RunDir { dir: dir.to_path_buf(), log: Vec::new(), log_file: None })
+        let _lock = lock(&dir.join("lock"))?;
+        let mut run = RunDir { dir: dir.to_path_buf(), log: Vec::new(), log_file: None, removed: Vec::new(), _lock };
+        for d in [dir.to_path_buf(), dir.join("snapshots")] {
+            if d.is_dir() {
+                run.removed.extend(remove_stale_temps(&d).map_err(|e| io_err(&d, e))?);
+            }
+        }
+        Ok(run)
+    }
+
+    /// The temporary files of dead writers that [`RunDir::open`] removed.
+    pub fn removed_temps(&self) -> &[PathBuf] {
+        &self.removed
     }
 
     /// The directory.
@@ -83,6 +104,37 @@ impl RunDir {
         let dir = self.dir.join("snapshots");
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
         trainer.save_weights(&dir.join(format!("step-{:08}.safetensors", trainer.step_count())), wall_this_session)
+    }
+}
+
+/// Lock the file `path` for this process (an advisory `flock`, which the kernel releases when the
+/// process ends, however it ends: no stale lock after a crash) and write our pid into it for the
+/// message a second process gets. The file itself stays (removing it would let a waiting process
+/// lock a file that is no longer the lock).
+fn lock(path: &Path) -> Result<File> {
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| io_err(path, e))?;
+    match f.try_lock() {
+        Ok(()) => {
+            f.set_len(0).map_err(|e| io_err(path, e))?;
+            writeln!(f, "{}", std::process::id()).map_err(|e| io_err(path, e))?;
+            Ok(f)
+        }
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let holder = std::fs::read_to_string(path).unwrap_or_default();
+            let holder = holder.trim();
+            let who = if holder.is_empty() { "another process".to_string() } else { format!("process {holder}") };
+            Err(ModelError::Input(format!(
+                "{}: the run is in use by {who} (another `tssr train` on this directory); wait for it or stop it",
+                path.display()
+            )))
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(io_err(path, e)),
     }
 }
 

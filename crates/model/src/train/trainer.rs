@@ -22,6 +22,7 @@ use crate::nn::init::seeded;
 use crate::train::batch::Batch;
 use crate::train::loss::{StepLosses, Validation};
 use crate::train::optim::{AdamW, AdamWConfig, Cooldown};
+use crate::train::schedule::Schedule;
 use crate::tssr::TrainOptions;
 
 use crate::data::{TAG_INIT, TAG_NOISE, TAG_VALIDATION};
@@ -30,6 +31,7 @@ use crate::data::{TAG_INIT, TAG_NOISE, TAG_VALIDATION};
 const KEY_STEP: &str = "step";
 const KEY_SETTINGS: &str = "train_settings";
 const KEY_WALL: &str = "train_wall_s";
+const KEY_SCHEDULE: &str = "train_schedule";
 
 /// Everything that decides a run besides the network config (stored in every checkpoint).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,6 +81,8 @@ pub struct Trainer {
     device: Device,
     /// Training wall time of earlier sessions of this run, seconds.
     wall_before: f64,
+    /// Where the run stops and what it writes (stored in every checkpoint).
+    schedule: Schedule,
 }
 
 impl Trainer {
@@ -122,10 +126,13 @@ impl Trainer {
         let validation = (0..settings.validation_items as u64)
             .map(|i| data.shape_item(validation_seed(i), derive(settings.seed, TAG_VALIDATION, i), limit))
             .collect::<Result<_>>()?;
-        Ok(Trainer { config, settings, varmap, net, opt, data, scans, validation, device: device.clone(), wall_before })
+        let device = device.clone();
+        let schedule = Schedule::default();
+        Ok(Trainer { config, settings, varmap, net, opt, data, scans, validation, device, wall_before, schedule })
     }
 
-    /// Continue the run saved at `path` (weights, optimiser state, step, settings).
+    /// Continue the run saved at `path` (weights, optimiser state, step, settings, schedule; a
+    /// checkpoint written before schedules were stored resumes with [`Schedule::default`]).
     pub fn resume(path: &Path, device: &Device) -> Result<Trainer> {
         let loaded = checkpoint::load(path, device, &[AdamW::PREFIX])?;
         let bad = |p: String| ModelError::Checkpoint { path: path.display().to_string(), problem: p };
@@ -146,8 +153,15 @@ impl Trainer {
             &loaded.config,
             candle_nn::VarBuilder::from_varmap(&loaded.varmap, candle_core::DType::F32, device),
         )?;
+        let schedule = match loaded.metadata.get(KEY_SCHEDULE) {
+            Some(s) => Some(serde_json::from_str(s).map_err(|e| bad(format!("training schedule: {e}")))?),
+            None => None,
+        };
         let mut t = Trainer::assemble(loaded.config, settings, loaded.varmap, net, device, wall)?;
         t.opt.load_state(&loaded.extra, step).map_err(|e| bad(e.to_string()))?;
+        if let Some(s) = schedule {
+            t.schedule = s;
+        }
         Ok(t)
     }
 
@@ -220,11 +234,24 @@ impl Trainer {
         checkpoint::save(path, &self.config, &varmap_tensors(&self.varmap), &self.metadata(wall_this_session))
     }
 
-    /// The metadata of both kinds of checkpoint: step, settings, training wall time so far.
+    /// The run's schedule (stored in every checkpoint, kept by a resume).
+    pub fn schedule(&self) -> &Schedule {
+        &self.schedule
+    }
+
+    /// Set the schedule (checked); the next checkpoint stores it.
+    pub fn set_schedule(&mut self, schedule: Schedule) -> Result<()> {
+        schedule.validate()?;
+        self.schedule = schedule;
+        Ok(())
+    }
+
+    /// The metadata of both kinds of checkpoint: step, settings, schedule, training wall time so far.
     fn metadata(&self, wall_this_session: f64) -> BTreeMap<String, String> {
         BTreeMap::from([
             (KEY_STEP.to_string(), self.step_count().to_string()),
             (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
+            (KEY_SCHEDULE.to_string(), serde_json::to_string(&self.schedule).expect("schedule serialises")),
             (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
         ])
     }
@@ -278,11 +305,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let ck = dir.path().join("run.safetensors");
         let mut first = Trainer::new(micro(), settings(), &dev).unwrap();
+        let schedule = Schedule { steps: 4, checkpoint_every: 2, minutes: Some(3.0), ..Default::default() };
+        first.set_schedule(schedule).unwrap();
         let mut losses_split = vec![first.step().unwrap().total, first.step().unwrap().total];
         first.save(&ck, 1.5).unwrap();
         drop(first);
         let mut resumed = Trainer::resume(&ck, &dev).unwrap();
         assert_eq!(resumed.step_count(), 2);
+        assert_eq!(resumed.schedule(), &schedule, "the schedule is part of the stored run");
         assert_eq!(resumed.wall_before(), 1.5);
         for _ in 0..2 {
             losses_split.push(resumed.step().unwrap().total);

@@ -350,8 +350,11 @@ mod tests {
         let mut last = 0.0;
         for step in 0..150u32 {
             // Mask a fixed half of the tokens, alternating which half.
-            let x: Vec<u32> =
-                gt.iter().enumerate().map(|(i, &t)| if (i as u32 + step) % 2 == 0 { cfg.bins } else { t }).collect();
+            let x: Vec<u32> = gt
+                .iter()
+                .enumerate()
+                .map(|(i, &t)| if (i as u32 + step).is_multiple_of(2) { cfg.bins } else { t })
+                .collect();
             let x = Tensor::from_vec(x, (1, 9 * n), &Device::Cpu).unwrap();
             let out = run(&net, &x, None, &pts);
             let loss = candle_nn::loss::cross_entropy(&out.logits.squeeze(0).unwrap(), &target).unwrap();
