@@ -11,13 +11,16 @@ use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
 use tssr_mesh::Mesh;
-use tssr_model::{evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
+use tssr_model::{ceiling, evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
 use tssr_model::{Condition, Model};
 
 pub struct Report {
     dir: PathBuf,
     renders: bool,
     rows: Vec<Row>,
+    /// The quantisation ceiling of each case ([`tssr_model::ceiling`]), beside its row.
+    ceiling: Vec<Row>,
+    bins: u32,
 }
 
 #[derive(Serialize)]
@@ -25,6 +28,8 @@ struct ReportJson<'a, S: Serialize> {
     label: &'a str,
     settings: &'a S,
     summary: &'a Summary,
+    /// The same measures of the ground truth's own tokens at the model's V (the quantisation ceiling).
+    ceiling: &'a Summary,
     rows: &'a [Row],
 }
 
@@ -35,13 +40,15 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 impl Report {
     pub fn new(dir: &Path, renders: bool) -> Result<Report> {
         crate::commands::create_dir(dir)?;
-        Ok(Report { dir: dir.to_path_buf(), renders, rows: Vec::new() })
+        Ok(Report { dir: dir.to_path_buf(), renders, rows: Vec::new(), ceiling: Vec::new(), bins: 0 })
     }
 
     /// Generate and measure every case (case `i` seeded by `i`), writing its files and logging a line.
     pub fn evaluate_all(&mut self, model: &Model, cases: &[Case], opts: &EvalOptions) -> Result<()> {
         for (i, case) in cases.iter().enumerate() {
             let outcome = evaluate(model, case, i as u64, opts).with_context(|| format!("evaluating {}", case.name))?;
+            self.bins = model.config().bins;
+            self.ceiling.push(ceiling(self.bins, case, i as u64, opts)?);
             let r = self.add(case, outcome)?;
             eprintln!(
                 "[{}/{}] {}: {} faces asked → {} after welding, F1 {} ({:.1} s)",
@@ -76,10 +83,12 @@ impl Report {
     /// Write the tables; returns the summary and the Markdown.
     pub fn finish(self, label: &str, settings: &EvalOptions, title: &str) -> Result<(Summary, String)> {
         let summary = summarize(&self.rows);
+        let ceiling = summarize(&self.ceiling);
         write(&self.dir.join("report.csv"), csv(&self.rows).as_bytes())?;
-        let json = ReportJson { label, settings, summary: &summary, rows: &self.rows };
+        let json = ReportJson { label, settings, summary: &summary, ceiling: &ceiling, rows: &self.rows };
         write(&self.dir.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
-        let md = markdown(label, title, settings, &summary, &self.rows);
+        let ceiling_label = format!("ceiling: the GT's own tokens at V = {}", self.bins);
+        let md = markdown(title, settings, &[(label, &summary), (&ceiling_label, &ceiling)], &self.rows);
         write(&self.dir.join("report.md"), md.as_bytes())?;
         write(&self.dir.join("index.html"), html(title, &md, &self.rows, self.renders).as_bytes())?;
         Ok((summary, md))
@@ -120,7 +129,9 @@ fn csv(rows: &[Row]) -> String {
     s
 }
 
-fn markdown(label: &str, title: &str, o: &EvalOptions, s: &Summary, rows: &[Row]) -> String {
+/// The report: settings, one summary line per `(label, summary)` (the model's first), the rows.
+fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Row]) -> String {
+    let s = lines[0].1;
     let mut md = format!("# {title}\n\n");
     let _ = writeln!(
         md,
@@ -137,21 +148,24 @@ fn markdown(label: &str, title: &str, o: &EvalOptions, s: &Summary, rows: &[Row]
     );
     md.push_str("| method | HD ↓ | CD-L1 ↓ | CD-L2 (×10³) ↓ | NC ↑ | F1 ↑ | median F1 | clean | watertight | empty | s / mesh |\n");
     md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
-    let m = &s.mean;
-    let _ = writeln!(
-        md,
-        "| {label} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.4} | {:.0}% | {:.0}% | {} | {:.2} |\n",
-        m.hd,
-        m.cd_l1,
-        m.cd_l2,
-        m.nc,
-        m.f1,
-        s.median.f1,
-        100.0 * s.clean,
-        100.0 * s.watertight,
-        s.empty,
-        s.seconds_per_mesh
-    );
+    for (name, s) in lines {
+        let m = &s.mean;
+        let _ = writeln!(
+            md,
+            "| {name} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {:.4} | {:.0}% | {:.0}% | {} | {:.2} |",
+            m.hd,
+            m.cd_l1,
+            m.cd_l2,
+            m.nc,
+            m.f1,
+            s.median.f1,
+            100.0 * s.clean,
+            100.0 * s.watertight,
+            s.empty,
+            s.seconds_per_mesh
+        );
+    }
+    md.push('\n');
     md.push_str("Means; `clean`: no degenerate and no non-manifold faces. Median CD-L1 ");
     let _ = writeln!(md, "{:.4}, median NC {:.4}.\n", s.median.cd_l1, s.median.nc);
     md.push_str("| mesh | GT faces | asked | out | HD | CD-L1 | CD-L2 | NC | F1 | non-manifold edges | degenerate | watertight |\n");

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tssr_mesh::metrics::{compute, MetricOptions, Metrics};
 use tssr_mesh::shapes::{try_procedural, ShapeOptions};
-use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, UpAxis, Vocab};
+use tssr_mesh::tokenizer::{detokenize, tokenize, DecodeOptions, FaceCount, Frame, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
 
@@ -213,6 +213,36 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
     Ok(Outcome { row, condition, generation })
 }
 
+/// The quantisation ceiling of `case` at `bins` bins: its own token sequence decoded as a model's
+/// output is (welded within `opts.sampler.weld` bins, mapped back onto the input) and measured like
+/// one (case `i`'s metric seed): the best a model that emits exactly the ground truth's tokens can
+/// score at this V.
+pub fn ceiling(bins: u32, case: &Case, i: u64, opts: &EvalOptions) -> Result<Row> {
+    let vocab = Vocab::new(bins)?;
+    let tokens = tokenize(&case.mesh, &TokenizerOptions { vocab, up: case.up, normalize: true })?.tokens;
+    if tokens.is_empty() {
+        return Err(ModelError::Input(format!("{}: no face survives quantisation", case.name)));
+    }
+    let frame = Frame::fit(&case.mesh, case.up)?;
+    let unit = detokenize(tokens.as_slice(), vocab, &DecodeOptions { weld: opts.sampler.weld });
+    let mesh = frame.mesh_from_unit(&unit)?;
+    let metrics = if mesh.is_empty() || mesh.total_area() <= 0.0 {
+        None
+    } else {
+        let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
+        Some(compute(&mesh, &case.mesh, &mo)?)
+    };
+    Ok(Row {
+        name: case.name.clone(),
+        gt_faces: tokens.num_faces(),
+        faces_asked: tokens.num_faces(),
+        faces_out: mesh.num_faces(),
+        metrics,
+        topology: topology(&mesh),
+        seconds: 0.0,
+    })
+}
+
 /// Means and medians over a set of rows.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
@@ -298,6 +328,26 @@ mod tests {
         let s2: Vec<usize> = (0..200).map(|_| FaceStrategy::S2.faces(80, 100, &mut rng)).collect();
         assert!(s2.iter().all(|&n| (76..=84).contains(&n)), "{s2:?}");
         assert!(s2.iter().any(|&n| n != 80));
+    }
+
+    #[test]
+    fn the_ceiling_is_the_ground_truths_own_tokens_and_rises_with_the_bins() {
+        let shapes = ShapeOptions { max_faces: 60, ..Default::default() };
+        let cases = procedural_cases(4, HeldOut::Validation, &shapes).unwrap();
+        let opts = EvalOptions {
+            strategy: FaceStrategy::S1,
+            sampler: SamplerOptions { weld: 0, ..Default::default() },
+            seed: 0,
+            metric_points: 2000,
+        };
+        let f1 = |bins| {
+            let rows: Vec<Row> =
+                cases.iter().enumerate().map(|(i, c)| ceiling(bins, c, i as u64, &opts).unwrap()).collect();
+            summarize(&rows).mean.f1
+        };
+        let (coarse, fine) = (f1(16), f1(1024));
+        assert!(fine > 0.99, "at V = 1024 the quantised GT is the GT: F1 {fine}");
+        assert!(coarse < fine, "V = 16 {coarse} vs V = 1024 {fine}");
     }
 
     #[test]

@@ -37,8 +37,8 @@ pub use config::{Arch, Config, RopeKind, Windows};
 pub use device::{open as open_device, DeviceChoice, Opened};
 pub use error::{ModelError, Result};
 pub use eval::{
-    evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions, FaceStrategy,
-    HeldOut, Outcome, Row, Summary,
+    ceiling, evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions,
+    FaceStrategy, HeldOut, Outcome, Row, Summary,
 };
 pub use infer::{Condition, Generation, Model};
 pub use params::{parameter_counts, parameter_shapes};

@@ -9,7 +9,6 @@ use tssr_mesh::io::{write_mesh, Input};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
 use tssr_model::Condition;
-use tssr_model::Network;
 
 use crate::args::input::{MeshInput, Up};
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
@@ -57,11 +56,7 @@ pub fn run(a: Args) -> Result<()> {
     let cond = Condition::from_input(&input, a.up.into(), model.config().points, a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
-    // The AR baseline reports once, when its token-by-token decoding ends.
-    let bar_len = match model.network() {
-        Network::Tssr(_) => opts.steps,
-        Network::Ar(_) => 1,
-    };
+    let bar_len = model.network().step_reports(&opts);
     let bar = super::progress_bar(bar_len as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
     let mut steps: Vec<Vec<u32>> = Vec::new();
     let mut ran = 0;
