@@ -76,6 +76,14 @@ fn read_header(path: &Path, bytes: &[u8]) -> Result<(Config, BTreeMap<String, St
     Ok((cfg, md))
 }
 
+/// The error for tensors that do not fit: `what`, then the first 12 problems and how many more.
+fn mismatch(path: &Path, what: &str, mut problems: Vec<String>) -> ModelError {
+    let n = problems.len();
+    problems.truncate(12);
+    let more = if n > 12 { format!(" (and {} more)", n - 12) } else { String::new() };
+    err(path, format!("{what}: {}{more}", problems.join("; ")))
+}
+
 /// Describe a checkpoint without loading its tensors.
 pub fn describe(path: &Path) -> Result<CheckpointInfo> {
     let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
@@ -128,10 +136,7 @@ pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loa
         }
     }
     if !problems.is_empty() {
-        let n = problems.len();
-        problems.truncate(12);
-        let more = if n > 12 { format!(" (and {} more)", n - 12) } else { String::new() };
-        return Err(err(path, format!("does not match its config: {}{more}", problems.join("; "))));
+        return Err(mismatch(path, "does not match its config", problems));
     }
     let varmap = VarMap::new();
     {
@@ -169,9 +174,7 @@ pub fn load_for_fine_tuning(path: &Path, cfg: &Config, device: &Device) -> Resul
         }
     }
     if !problems.is_empty() {
-        let n = problems.len();
-        problems.truncate(12);
-        return Err(err(path, format!("cannot start the new config from it ({n} problems): {}", problems.join("; "))));
+        return Err(mismatch(path, "cannot start the new config from it", problems));
     }
     let new = expected.keys().filter(|k| !tensors.contains_key(*k)).cloned().collect();
     Ok((loaded.varmap, new))
