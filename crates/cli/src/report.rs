@@ -135,7 +135,7 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
     let mut md = format!("# {title}\n\n");
     let _ = writeln!(
         md,
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -143,6 +143,7 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
         o.sampler.sigma,
         o.sampler.temperature,
         o.sampler.remask_invalid,
+        o.sampler.face_grammar,
         o.sampler.weld,
         o.metric_points
     );

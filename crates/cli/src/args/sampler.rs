@@ -29,6 +29,10 @@ pub struct SamplerArgs {
     /// Algorithm 2): true or false.
     #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
     pub remask_invalid: bool,
+    /// Commit whole faces the face grammar accepts (hybrid; an addition to Algorithm 2): each face
+    /// of the refiner's answer that breaks it becomes the likeliest face that does: true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().face_grammar, action = clap::ArgAction::Set)]
+    pub face_grammar: bool,
     /// Stop after a step that re-masks nothing (hybrid), before --steps: true or false.
     #[arg(long, default_value_t = SamplerOptions::default().early_stop, action = clap::ArgAction::Set)]
     pub early_stop: bool,
@@ -58,6 +62,7 @@ impl SamplerArgs {
             sigma: self.sigma,
             temperature: self.temperature,
             remask_invalid: self.remask_invalid,
+            face_grammar: self.face_grammar,
             early_stop: self.early_stop,
             top_k: self.top_k,
             seed,

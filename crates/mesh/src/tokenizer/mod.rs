@@ -5,6 +5,7 @@
 pub mod detokenize;
 pub mod encode;
 pub mod frame;
+pub mod grammar;
 pub mod seq;
 pub mod text;
 pub mod vocab;
@@ -12,5 +13,6 @@ pub mod vocab;
 pub use detokenize::{detokenize, DecodeOptions};
 pub use encode::{tokenize, CleanReport, Tokenized, TokenizerOptions};
 pub use frame::{Frame, Normalization, UpAxis};
+pub use grammar::FaceGrammar;
 pub use seq::{FaceCount, SharedVertexGroups, TokenPos, TokenSeq, TOKENS_PER_FACE};
 pub use vocab::Vocab;

@@ -5,7 +5,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tssr_mesh::tokenizer::{FaceCount, TokenSeq, Vocab, TOKENS_PER_FACE};
+use tssr_mesh::tokenizer::{FaceCount, FaceGrammar, TokenSeq, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::PointCloud;
 
 use super::noise::kappa;
@@ -45,6 +45,11 @@ pub struct SamplerOptions {
     /// degenerate (a repeated vertex) or repeats an earlier face: they cannot survive decoding, and
     /// re-masking them gives those positions another draw. An addition to Algorithm 2 (off = exact).
     pub remask_invalid: bool,
+    /// Hybrid: the refiner's answer z commits whole faces that the face grammar accepts
+    /// ([`FaceGrammar`] with `weld`): a face of z the grammar refuses becomes the most likely
+    /// accepted face under the refiner's logits (searched over each token's likeliest bins); a face
+    /// with none there is left to `remask_invalid`. An addition to Algorithm 2 (off = exact).
+    pub face_grammar: bool,
     /// Hybrid: stop after a step that re-masks nothing (the refiner and φ accept every token), before
     /// T steps. Off = exactly T steps, as Algorithm 2.
     pub early_stop: bool,
@@ -61,13 +66,15 @@ impl Default for SamplerOptions {
     fn default() -> Self {
         // Tuned on 32 held-out validation shapes with the built-in model (weights/README.md):
         // T = 5 beat T = 3, 10 and 20; τ = 1 beat 0.7 and greedy; re-masking invalid faces beat
-        // exact Algorithm 2; hybrid beat mask-only.
+        // exact Algorithm 2; hybrid beat mask-only. The face grammar, on 64 validation shapes of
+        // 12–200 faces: median F1 0.170 → 0.216, faces out / asked 0.49 → 0.75 (docs/results.md).
         SamplerOptions {
             method: Method::Hybrid,
             steps: 5,
             sigma: 0.5,
             temperature: 1.0,
             remask_invalid: true,
+            face_grammar: true,
             early_stop: true,
             top_k: 0,
             seed: 0,
@@ -135,6 +142,28 @@ fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
         }
     }
     bad
+}
+
+/// Replace each face of `z` that `grammar` refuses by the most likely face it accepts under the
+/// logits `l` (`[S, V]` row-major), where there is one among each token's likeliest bins.
+fn commit_valid_faces(z: &mut [u32], l: &[f32], v: usize, grammar: FaceGrammar) {
+    for (f, face) in z.chunks_exact_mut(TOKENS_PER_FACE).enumerate() {
+        if grammar.accepts(face) {
+            continue;
+        }
+        let rows: Vec<Vec<f32>> = (0..TOKENS_PER_FACE)
+            .map(|j| {
+                let row = &l[(f * TOKENS_PER_FACE + j) * v..][..v];
+                let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let lse = m + row.iter().map(|&x| (x - m).exp()).sum::<f32>().ln();
+                row.iter().map(|&x| x - lse).collect()
+            })
+            .collect();
+        let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+        if let Some((best, _)) = grammar.best_face(&refs) {
+            face.copy_from_slice(&best);
+        }
+    }
 }
 
 /// Softmax probability of class `c` in `row`.
@@ -210,7 +239,10 @@ pub fn sample_tokens(
                 }
                 // Line 2: the refiner's answer z and its confidence p = sigmoid(φ).
                 let (lu, phi) = logits_of(&y, t, Task::Refiner, true)?;
-                let z: Vec<u32> = (0..s).map(|i| decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng)).collect();
+                let mut z: Vec<u32> = (0..s).map(|i| decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng)).collect();
+                if opts.face_grammar {
+                    commit_valid_faces(&mut z, &lu, v, FaceGrammar::new(opts.weld));
+                }
                 let phi = phi.expect("asked for φ");
                 // Line 3: re-mask where p < σ, the least confident first, at most `cap` (with
                 // `remask_invalid`, the tokens of faces that cannot be decoded count as p = −1).
@@ -293,6 +325,7 @@ mod tests {
                     sigma,
                     temperature,
                     remask_invalid: false,
+                    face_grammar: false,
                     early_stop: false,
                     top_k: 0,
                     seed: 2,
@@ -344,6 +377,28 @@ mod tests {
         let other = [1, 2, 3, 4, 5, 6, 9, 9, 9];
         let seq: Vec<u32> = [a, rotated, degenerate, other].concat();
         assert_eq!(invalid_faces(&seq), [1, 2]);
+    }
+
+    /// With the face grammar every output face is one the grammar accepts, even from random
+    /// weights (whose argmax faces mostly are not), unless no candidate face was accepted.
+    #[test]
+    fn the_face_grammar_commits_accepted_faces() {
+        let (net, cloud) = setup();
+        let grammar = FaceGrammar::new(1);
+        let accepted = |t: &TokenSeq| t.as_slice().chunks_exact(TOKENS_PER_FACE).filter(|f| grammar.accepts(f)).count();
+        let base = SamplerOptions {
+            steps: 3,
+            remask_invalid: false,
+            face_grammar: false,
+            early_stop: false,
+            ..Default::default()
+        };
+        let without = sample_tokens(&net, &cloud, FaceCount::new(12).unwrap(), &base, |_| {}).unwrap();
+        let with = SamplerOptions { face_grammar: true, ..base };
+        let out = sample_tokens(&net, &cloud, FaceCount::new(12).unwrap(), &with, |_| {}).unwrap();
+        assert_eq!(out.len(), 12 * TOKENS_PER_FACE);
+        assert!(accepted(&out) > accepted(&without), "{} vs {}", accepted(&out), accepted(&without));
+        assert!(accepted(&out) >= 10, "{} of 12 accepted", accepted(&out));
     }
 
     #[test]
