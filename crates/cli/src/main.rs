@@ -61,6 +61,13 @@ enum Command {
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
 fn main() -> ExitCode {
+    // A closed pipe (`tssr info … | head`) ends the process quietly, as for any Unix tool, instead of
+    // a panic in `println!`.
+    #[cfg(unix)]
+    // SAFETY: restores the default disposition of one signal before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     // Never hand freed pages back to the OS: candle frees and re-allocates the same large buffers
     // every step, and each purge makes the next step fault and zero them again (12 % of a training
     // step at 100 faces; `MIMALLOC_PURGE_DELAY` in the environment still overrides this).
