@@ -135,7 +135,7 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
     let mut md = format!("# {title}\n\n");
     let _ = writeln!(
         md,
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s); metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold filter {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -145,6 +145,7 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
         o.sampler.remask_invalid,
         o.sampler.face_grammar,
         o.sampler.weld,
+        o.sampler.manifold,
         o.metric_points
     );
     md.push_str("| method | HD ↓ | CD-L1 ↓ | CD-L2 (×10³) ↓ | NC ↑ | F1 ↑ | median F1 | clean | watertight | empty | s / mesh |\n");

@@ -31,6 +31,30 @@ impl TopologyReport {
     }
 }
 
+/// `mesh` with at most two faces on every edge: faces are kept in order, and a face is dropped when
+/// one of its edges already has two faces or it repeats an earlier face's vertex set (unused
+/// vertices dropped too). Returns the mesh and how many faces were dropped.
+pub fn keep_manifold_edges(mesh: &Mesh) -> (Mesh, usize) {
+    let mut edges: HashMap<(u32, u32), u8> = HashMap::with_capacity(mesh.num_faces() * 3 / 2 + 1);
+    let mut seen = std::collections::HashSet::with_capacity(mesh.num_faces());
+    let mut kept = Vec::with_capacity(mesh.num_faces());
+    for f in mesh.faces() {
+        let key = |k: usize| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]));
+        let mut sorted = *f;
+        sorted.sort_unstable();
+        if (0..3).any(|k| edges.get(&key(k)).is_some_and(|&c| c >= 2)) || !seen.insert(sorted) {
+            continue;
+        }
+        for k in 0..3 {
+            *edges.entry(key(k)).or_insert(0) += 1;
+        }
+        kept.push(*f);
+    }
+    let dropped = mesh.num_faces() - kept.len();
+    let out = Mesh::new(mesh.vertices().to_vec(), kept).expect("a subset of valid faces").without_unreferenced();
+    (out, dropped)
+}
+
 /// Compute the topology report of `mesh`.
 pub fn topology(mesh: &Mesh) -> TopologyReport {
     let n = mesh.num_vertices();
@@ -120,5 +144,19 @@ mod tests {
         .unwrap();
         let r = topology(&fan);
         assert_eq!((r.non_manifold_edges, r.degenerate_faces), (1, 1));
+    }
+
+    #[test]
+    fn keeping_manifold_edges_drops_third_faces_and_repeats() {
+        // Three triangles on the edge (0, 1), and a repeat of the first.
+        let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
+        let m = Mesh::new(v, vec![[0, 1, 2], [1, 0, 3], [0, 1, 4], [2, 1, 0]]).unwrap();
+        assert_eq!(topology(&m).non_manifold_edges, 1);
+        let (k, dropped) = keep_manifold_edges(&m);
+        assert_eq!((k.num_faces(), dropped), (2, 2));
+        assert_eq!(topology(&k).non_manifold_edges, 0);
+        assert_eq!(k.num_vertices(), 4, "the unused vertex is dropped");
+        let (same, none) = keep_manifold_edges(&k);
+        assert_eq!((same, none), (k, 0));
     }
 }

@@ -17,6 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use tssr_mesh::io::Input;
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
+use tssr_mesh::topology::keep_manifold_edges;
 use tssr_mesh::{geom, Mesh, PointCloud};
 
 use crate::arch::Network;
@@ -93,6 +94,9 @@ pub struct Generation {
     pub tokens: TokenSeq,
     /// The decoded (welded) mesh in the unit frame, z up.
     pub unit: Mesh,
+    /// Faces dropped after decoding to keep every edge to at most two faces (with
+    /// [`SamplerOptions::manifold`]).
+    pub non_manifold_dropped: usize,
     /// The same mesh in the input's frame.
     pub mesh: Mesh,
 }
@@ -159,9 +163,13 @@ impl Model {
     ) -> Result<Generation> {
         self.check_faces(faces)?;
         let tokens = self.net.sample_tokens(&cond.cloud, faces, opts, on_step)?;
-        let unit = self.decode(tokens.as_slice(), opts.weld);
+        let decoded = self.decode(tokens.as_slice(), opts.weld);
+        let (unit, non_manifold_dropped) = match opts.manifold {
+            true => keep_manifold_edges(&decoded),
+            false => (decoded, 0),
+        };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { asked: faces, tokens, unit, mesh })
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).

@@ -39,6 +39,10 @@ pub struct SamplerArgs {
     /// The AR baseline: sample among the K most likely tokens (0: all; with --temperature 0, greedy).
     #[arg(long, default_value_t = 0)]
     pub top_k: usize,
+    /// After decoding, keep at most two faces per edge (dropping later faces and repeats): true or
+    /// false.
+    #[arg(long, default_value_t = SamplerOptions::default().manifold, action = clap::ArgAction::Set)]
+    pub manifold: bool,
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
     #[arg(long, default_value_t = SamplerOptions::default().weld, value_parser = clap::value_parser!(u32).range(0..=8))]
     pub weld: u32,
@@ -67,6 +71,7 @@ impl SamplerArgs {
             top_k: self.top_k,
             seed,
             weld: self.weld,
+            manifold: self.manifold,
         })
     }
 }

@@ -100,7 +100,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s) \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){} \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
@@ -109,6 +109,10 @@ pub fn run(a: Args) -> Result<()> {
         if ran == 1 { "" } else { "s" },
         out.num_faces(),
         opts.weld,
+        match opts.manifold {
+            true => format!(" and {} dropped to keep edges manifold", generation.non_manifold_dropped),
+            false => String::new(),
+        },
         out.num_vertices(),
         topo.non_manifold_edges,
         topo.boundary_edges,

@@ -60,6 +60,9 @@ pub struct SamplerOptions {
     /// Weld vertices within this many bins when the tokens are decoded into a mesh (0: the exact
     /// detokenizer).
     pub weld: u32,
+    /// After decoding, keep at most two faces per edge (and no repeated face), dropping the later
+    /// ones ([`tssr_mesh::topology::keep_manifold_edges`]; an addition, off = the decoded mesh).
+    pub manifold: bool,
 }
 
 impl Default for SamplerOptions {
@@ -79,6 +82,7 @@ impl Default for SamplerOptions {
             top_k: 0,
             seed: 0,
             weld: 1,
+            manifold: false,
         }
     }
 }
@@ -330,6 +334,7 @@ mod tests {
                     top_k: 0,
                     seed: 2,
                     weld: 1,
+                    manifold: false,
                 };
                 let mut seen = Vec::new();
                 let out =
