@@ -20,8 +20,9 @@ use tssr_mesh::render::{line_chart, Series};
 use crate::error::{ModelError, Result};
 use crate::train::trainer::Trainer;
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> ModelError {
-    ModelError::Io { path: path.display().to_string(), error: std::io::Error::other(e.to_string()) }
+/// An I/O error about `path`, its kind kept (a full disk stays `StorageFull`).
+fn io_err(path: &Path, error: impl Into<std::io::Error>) -> ModelError {
+    ModelError::Io { path: path.display().to_string(), error: error.into() }
 }
 
 /// An open run directory, locked for this process until dropped.
@@ -86,7 +87,8 @@ impl RunDir {
     /// Append one step's line to `log.jsonl`.
     pub fn log(&mut self, line: LogLine) -> Result<()> {
         let path = self.dir.join("log.jsonl");
-        let file = self.log_file.as_mut().ok_or_else(|| io_err(&path, "the log is not started"))?;
+        let file =
+            self.log_file.as_mut().ok_or_else(|| io_err(&path, std::io::Error::other("the log is not started")))?;
         let text = serde_json::to_string(&line).map_err(|e| io_err(&path, e))?;
         writeln!(file, "{text}").map_err(|e| io_err(&path, e))?;
         self.log.push(line);
@@ -236,5 +238,5 @@ fn plot(log: &[LogLine], path: &Path) -> Result<()> {
         Series { name: "val L_mask".into(), colour: [150, 40, 160], points: pick(|l| l.val_mask_loss) },
     ];
     let img = line_chart(&series, "training losses (EMA 0.05)", "step", 900, 420);
-    img.save_png(path).map_err(|e| io_err(path, e))
+    Ok(img.save_png(path)?) // the error names the file already
 }
