@@ -2,7 +2,8 @@
 #![warn(missing_docs)]
 //!
 //! - [`io`]: read OBJ / PLY / STL / OFF / glTF / GLB (polygons ear-clipped), write OBJ / PLY / GLB.
-//! - [`tokenizer`]: the Meshtron tokenizer of method.md §1 (normalise → quantise → clean → sort → emit).
+//! - [`tokenizer`]: the Meshtron tokenizer of method.md §1 (normalise → quantise → clean → sort → emit),
+//!   and the authors' released one (official-format.md §5, [`tokenizer::released`]).
 //! - [`pointcloud`]: area-uniform surface samples with normals, farthest-point sampling, point IO.
 //! - [`metrics`]: HD, CD-L1, CD-L2, NC, F1 of method.md §6 through a [`bvh`]; the [`topology`] report.
 //! - [`shapes`]: a seeded generator of artist-like low-poly shapes.

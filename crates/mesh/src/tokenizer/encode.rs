@@ -2,13 +2,13 @@
 
 use std::collections::{HashMap, HashSet};
 
-use crate::error::Result;
-use crate::geom;
+use crate::error::{MeshError, Result};
+use crate::geom::{self, Aabb, V3};
 use crate::mesh::Mesh;
 
-use super::frame::{Frame, UpAxis};
+use super::frame::{Frame, Normalization, UpAxis};
 use super::seq::TokenSeq;
-use super::vocab::Vocab;
+use super::vocab::{Rounding, Vocab};
 
 /// How to tokenize.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,9 +33,11 @@ impl TokenizerOptions {
 pub struct CleanReport {
     /// Vertices that fell into an occupied grid cell and were merged into it.
     pub merged_vertices: usize,
-    /// Faces with a repeated vertex after merging.
+    /// Faces with a repeated vertex after merging (with [`Convention::Released`], every face of zero
+    /// area on the grid: also collinear ones).
     pub degenerate_faces: usize,
-    /// Faces with the same vertex set as an earlier face.
+    /// Faces with the same vertex set as an earlier face (in sorted order for [`Convention::Tssr`], in
+    /// input order for [`Convention::Released`]).
     pub duplicate_faces: usize,
     /// Input vertices that no face used.
     pub unreferenced_vertices: usize,
@@ -64,30 +66,154 @@ impl Tokenized {
     }
 }
 
-/// Tokenize `mesh`. Errors only when normalisation is impossible (a mesh with no extent).
+/// Which tokenizer's rules to follow at the steps where ours and the authors' released one differ.
+///
+/// The pipeline is shared (normalise → quantise → merge → clean → sort → emit); the convention picks
+/// the rule at five points:
+///
+/// | step | [`Convention::Tssr`] (method.md §1) | [`Convention::Released`] (official-format.md §5) |
+/// |---|---|---|
+/// | bounding box (step 2) | vertices used by a face | every vertex |
+/// | normalise (step 2) | (v − c)·(1/s) | ((v − c)/s·2)·0.5, in that order |
+/// | rounding (step 3) | half away from zero | half to even (numpy) |
+/// | degenerate face (step 4b) | a repeated vertex | zero cross product on the grid (also collinear) |
+/// | duplicate faces (step 4c) | the first in sorted order is kept | the first in input order is kept |
+///
+/// Merging (only referenced vertices, first occurrence first), the (z, y, x) vertex sort, the
+/// min-first rotation and the face sort are the same in both.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Convention {
+    /// Ours: the tokenizer the tssr models are trained with.
+    #[default]
+    Tssr,
+    /// The authors' released `MeshTokenizer` (`mesh_features.py` path), bit for bit.
+    Released,
+}
+
+impl Convention {
+    /// The tie rule of quantisation.
+    pub fn rounding(self) -> Rounding {
+        match self {
+            Convention::Tssr => Rounding::HalfAwayFromZero,
+            Convention::Released => Rounding::HalfToEven,
+        }
+    }
+
+    /// The frame that normalises `vertices` / `faces` read with up axis `up` (step 2's box: see the
+    /// table on [`Convention`]; the released one rotates with [`UpAxis::to_internal_matmul`]).
+    pub fn fit_frame(self, vertices: &[V3], faces: &[[u32; 3]], up: UpAxis) -> Result<Frame> {
+        match self {
+            Convention::Tssr => {
+                let b = Aabb::from_points(faces.iter().flatten().map(|&i| up.to_internal(vertices[i as usize])));
+                Ok(Frame { up, normalization: Some(Normalization::of_box(&b)?) })
+            }
+            Convention::Released => {
+                let b = Aabb::from_points(vertices.iter().map(|&v| up.to_internal_matmul(v)));
+                Ok(Frame { up, normalization: Some(Normalization::of_box(&b)?) })
+            }
+        }
+    }
+
+    /// The grid cell `[x, y, z]` of the input point `v` (official-format.md §5 steps 1–3 for
+    /// [`Convention::Released`], method.md §1.1–1.3 for [`Convention::Tssr`]).
+    #[inline]
+    pub fn quantize(self, frame: &Frame, vocab: Vocab, v: V3) -> [u32; 3] {
+        let u = match (self, &frame.normalization) {
+            (Convention::Released, Some(n)) => n.apply_signed(frame.up.to_internal_matmul(v)).map(|c| c * 0.5),
+            (Convention::Released, None) => frame.up.to_internal_matmul(v),
+            _ => frame.to_unit(v),
+        };
+        let rounding = self.rounding();
+        u.map(|c| vocab.quantize_with(c, rounding))
+    }
+
+    /// Whether the face of grid vertices `[a, b, c]` is dropped as degenerate (step 4b).
+    #[inline]
+    fn is_degenerate(self, vertices: &[[u32; 3]], [a, b, c]: [u32; 3]) -> bool {
+        if a == b || b == c || a == c {
+            return true;
+        }
+        match self {
+            Convention::Tssr => false,
+            Convention::Released => {
+                // Integer coordinates below 2^16: the cross product is exact in i64.
+                let p = |i: u32| vertices[i as usize].map(i64::from);
+                let (pa, pb, pc) = (p(a), p(b), p(c));
+                let e1 = [pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]];
+                let e2 = [pc[0] - pa[0], pc[1] - pa[1], pc[2] - pa[2]];
+                e1[1] * e2[2] == e1[2] * e2[1] && e1[2] * e2[0] == e1[0] * e2[2] && e1[0] * e2[1] == e1[1] * e2[0]
+            }
+        }
+    }
+}
+
+/// Tokenize `mesh` the tssr way ([`Convention::Tssr`]). Errors only when normalisation is impossible
+/// (a mesh with no extent).
 pub fn tokenize(mesh: &Mesh, opts: &TokenizerOptions) -> Result<Tokenized> {
     // §1.1–1.2: up axis and normalisation.
     let frame = if opts.normalize { Frame::fit(mesh, opts.up)? } else { Frame::unnormalized(opts.up) };
-    let vocab = opts.vocab;
+    let vertices = mesh.vertices();
+    Ok(tokenize_in_frame(
+        vertices.len(),
+        |i| geom::to64(vertices[i]),
+        mesh.faces(),
+        frame,
+        opts.vocab,
+        Convention::Tssr,
+    ))
+}
 
-    // §1.3: quantise, and §1.4: merge vertices with equal q.
-    let mut cell_of: HashMap<[u32; 3], u32> = HashMap::with_capacity(mesh.num_vertices());
-    let mut cells: Vec<[u32; 3]> = Vec::with_capacity(mesh.num_vertices());
-    let mut referenced = vec![false; mesh.num_vertices()];
-    let mut remap = vec![u32::MAX; mesh.num_vertices()];
+/// Tokenize a mesh given as float64 vertices and faces under `convention`.
+///
+/// With [`Convention::Tssr`] this is [`tokenize`] (on f64 input); with [`Convention::Released`] it is
+/// official-format.md §5 steps 1–5, and `tokens` are the 9F face tokens of step 6 (without BOS/EOS:
+/// see [`super::released::ReleasedTokenizer::encode`]). Errors on a non-finite coordinate, a face
+/// index out of range, or a mesh with no extent.
+pub fn tokenize_with(
+    vertices: &[V3],
+    faces: &[[u32; 3]],
+    opts: &TokenizerOptions,
+    convention: Convention,
+) -> Result<Tokenized> {
+    if let Some((index, v)) = vertices.iter().enumerate().find(|(_, v)| !v.iter().all(|c| c.is_finite())) {
+        return Err(MeshError::NonFinite { index, value: geom::to32(*v) });
+    }
+    for (face, f) in faces.iter().enumerate() {
+        if let Some(&i) = f.iter().find(|&&i| i as usize >= vertices.len()) {
+            return Err(MeshError::IndexOutOfRange { face, index: i as u64, vertices: vertices.len() });
+        }
+    }
+    let frame =
+        if opts.normalize { convention.fit_frame(vertices, faces, opts.up)? } else { Frame::unnormalized(opts.up) };
+    Ok(tokenize_in_frame(vertices.len(), |i| vertices[i], faces, frame, opts.vocab, convention))
+}
+
+/// The shared pipeline: quantise in `frame`, merge, clean, sort, emit. Face indices are in range.
+fn tokenize_in_frame(
+    num_vertices: usize,
+    vertex: impl Fn(usize) -> V3,
+    input_faces: &[[u32; 3]],
+    frame: Frame,
+    vocab: Vocab,
+    convention: Convention,
+) -> Tokenized {
+    // §1.3: quantise, and §1.4: merge vertices with equal q (only referenced ones, first occurrence first).
+    let mut cell_of: HashMap<[u32; 3], u32> = HashMap::with_capacity(num_vertices);
+    let mut cells: Vec<[u32; 3]> = Vec::with_capacity(num_vertices);
+    let mut referenced = vec![false; num_vertices];
+    let mut remap = vec![u32::MAX; num_vertices];
     let mut report = CleanReport::default();
-    for f in mesh.faces() {
+    for f in input_faces {
         for &i in f {
             referenced[i as usize] = true;
         }
     }
-    for (i, &v) in mesh.vertices().iter().enumerate() {
-        if !referenced[i] {
+    for (i, &is_referenced) in referenced.iter().enumerate() {
+        if !is_referenced {
             report.unreferenced_vertices += 1;
             continue;
         }
-        let u = frame.to_unit(geom::to64(v));
-        let q = [vocab.quantize(u[0]), vocab.quantize(u[1]), vocab.quantize(u[2])];
+        let q = convention.quantize(&frame, vocab, vertex(i));
         let next = cells.len() as u32;
         let id = *cell_of.entry(q).or_insert(next);
         if id == next {
@@ -111,20 +237,20 @@ pub fn tokenize(mesh: &Mesh, opts: &TokenizerOptions) -> Result<Tokenized> {
     let mut vertices: Vec<[u32; 3]> = order.iter().map(|&c| cells[c as usize]).collect();
 
     // Re-index; drop degenerate faces (§1.4); rotate so the smallest index is first (orientation kept).
-    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(mesh.num_faces());
-    for f in mesh.faces() {
-        let [a, b, c] = f.map(|i| rank[remap[i as usize] as usize]);
-        if a == b || b == c || a == c {
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(input_faces.len());
+    for f in input_faces {
+        let f = f.map(|i| rank[remap[i as usize] as usize]);
+        if convention.is_degenerate(&vertices, f) {
             report.degenerate_faces += 1;
             continue;
         }
-        faces.push(rotate_min_first([a, b, c]));
+        faces.push(rotate_min_first(f));
     }
-    // Sort faces by (v0, v1, v2); drop duplicates (same vertex set), keeping the first in sorted order,
-    // so the result does not depend on the input's face order.
-    faces.sort_unstable();
+    // Sort faces by (v0, v1, v2) and drop duplicates (same vertex set). Ours keeps the first in sorted
+    // order, so the result does not depend on the input's face order; the released tokenizer keeps the
+    // first in input order (its winding), then sorts.
     let mut seen = HashSet::with_capacity(faces.len());
-    faces.retain(|f| {
+    let first_of_its_set = |f: &[u32; 3]| {
         let mut key = *f;
         key.sort_unstable();
         let fresh = seen.insert(key);
@@ -132,7 +258,17 @@ pub fn tokenize(mesh: &Mesh, opts: &TokenizerOptions) -> Result<Tokenized> {
             report.duplicate_faces += 1;
         }
         fresh
-    });
+    };
+    match convention {
+        Convention::Tssr => {
+            faces.sort_unstable();
+            faces.retain(first_of_its_set);
+        }
+        Convention::Released => {
+            faces.retain(first_of_its_set);
+            faces.sort_unstable();
+        }
+    }
 
     // Vertices used only by dropped faces are unreferenced now: drop them and re-index (order kept).
     let mut used = vec![false; vertices.len()];
@@ -165,7 +301,7 @@ pub fn tokenize(mesh: &Mesh, opts: &TokenizerOptions) -> Result<Tokenized> {
         }
     }
     let tokens = TokenSeq::new(tokens).expect("9 tokens per face");
-    Ok(Tokenized { tokens, frame, vertices, faces, report })
+    Tokenized { tokens, frame, vertices, faces, report }
 }
 
 /// Rotate a face cyclically so that its smallest index comes first.
@@ -218,6 +354,31 @@ mod tests {
             t.report,
             CleanReport { merged_vertices: 1, degenerate_faces: 1, duplicate_faces: 1, unreferenced_vertices: 1 }
         );
+    }
+
+    #[test]
+    fn released_cleaning_rules() {
+        // On a 4-bin grid vertex 4 is bin (2, 0, 0): face 1 is collinear (kept by ours, dropped by the
+        // released rule). Face 2 repeats face 0's vertex set with the other winding: ours keeps the
+        // first in sorted order, the released tokenizer the first in input order.
+        let m = Mesh::new(
+            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.], [0.5, 0., 0.]],
+            vec![[0, 2, 1], [0, 4, 1], [0, 1, 2], [1, 2, 3]],
+        )
+        .unwrap();
+        let vs: Vec<V3> = m.vertices().iter().map(|&v| geom::to64(v)).collect();
+        let ours = tokenize(&m, &opts(4)).unwrap();
+        let rel = tokenize_with(&vs, m.faces(), &opts(4), Convention::Released).unwrap();
+        assert_eq!((ours.report.degenerate_faces, rel.report.degenerate_faces), (0, 1));
+        assert_eq!((ours.report.duplicate_faces, rel.report.duplicate_faces), (1, 1));
+        // Ours: (0,0,0), (2,0,0), (3,0,0), (0,3,0), (0,0,3); the first of {0, 2, 3} in sorted order is
+        // input face 2's winding.
+        assert_eq!(ours.vertices, vec![[0, 0, 0], [2, 0, 0], [3, 0, 0], [0, 3, 0], [0, 0, 3]]);
+        assert_eq!(ours.faces, vec![[0, 1, 2], [0, 2, 3], [2, 3, 4]]);
+        // Released: (2,0,0) is unreferenced once the collinear face is gone; {0, 1, 2} keeps input
+        // face 0's winding.
+        assert_eq!(rel.vertices, vec![[0, 0, 0], [3, 0, 0], [0, 3, 0], [0, 0, 3]]);
+        assert_eq!(rel.faces, vec![[0, 2, 1], [1, 2, 3]]);
     }
 
     #[test]
@@ -295,6 +456,19 @@ mod tests {
             let t1 = tokenize(&m, &opts(64)).unwrap();
             let t2 = tokenize(&permuted(&m, a, b, r), &opts(64)).unwrap();
             prop_assert_eq!(t1.tokens, t2.tokens);
+        }
+
+        /// [`tokenize_with`] under [`Convention::Tssr`] is [`tokenize`].
+        #[test]
+        fn tokenize_with_tssr_is_tokenize(m in arb_mesh(), up in prop::sample::select(vec![UpAxis::Y, UpAxis::Z])) {
+            prop_assume!(m.bbox().longest_side() > 0.0);
+            let o = TokenizerOptions { up, ..opts(64) };
+            let vs: Vec<V3> = m.vertices().iter().map(|&v| geom::to64(v)).collect();
+            let a = tokenize(&m, &o).unwrap();
+            let b = tokenize_with(&vs, m.faces(), &o, Convention::Tssr).unwrap();
+            prop_assert_eq!(&a.tokens, &b.tokens);
+            prop_assert_eq!(a.frame, b.frame);
+            prop_assert_eq!(a.report, b.report);
         }
 
         /// Sorted output: vertices strictly increasing in (z, y, x); faces min-first and sorted.

@@ -29,6 +29,19 @@ impl UpAxis {
             UpAxis::Z => [x, y, z],
         }
     }
+    /// [`UpAxis::to_internal`] computed as the released code does (official-format.md §5 step 1,
+    /// `y_up_coord_to_z_up`): a product with the rotation matrix, so each output is Σⱼ Mᵢⱼ·vⱼ over
+    /// all three inputs. The values are the same; only the sign of a zero can differ (−z of z = +0 is
+    /// +0 here unless x and y are both negative).
+    #[inline]
+    pub fn to_internal_matmul(self, v: V3) -> V3 {
+        let m: [[f64; 3]; 3] = match self {
+            UpAxis::Y => [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
+            UpAxis::Z => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        };
+        // With one non-zero coefficient per row the sum is exact in any order.
+        m.map(|r| r[0] * v[0] + r[1] * v[1] + r[2] * v[2])
+    }
     /// Internal z-up frame → input frame.
     #[inline]
     pub fn from_internal(self, [x, y, z]: V3) -> V3 {
@@ -86,6 +99,17 @@ impl Normalization {
     #[inline]
     pub fn apply(&self, v: V3) -> V3 {
         geom::scale(geom::sub(v, self.center), 1.0 / self.scale)
+    }
+    /// v ↦ (v − center) / scale · 2, into [−1, 1]: the released `normalize_mesh(scale_range=(-1, 1))`
+    /// (official-format.md §5 step 2), in its float order (a division, not a multiplication by
+    /// 1/scale, so it can differ from [`Normalization::apply`]·2 in the last bit).
+    #[inline]
+    pub fn apply_signed(&self, v: V3) -> V3 {
+        let mut out = [0.0; 3];
+        for ((o, x), c) in out.iter_mut().zip(v).zip(self.center) {
+            *o = (x - c) / self.scale * 2.0;
+        }
+        out
     }
     /// v ↦ v · scale + center, the inverse of [`Normalization::apply`].
     #[inline]
