@@ -50,6 +50,8 @@ enum Command {
     Eval(Box<commands::eval::Args>),
     /// A training checkpoint → a weights-only inference checkpoint.
     Export(commands::export::Args),
+    /// The authors' released checkpoint folder → a tssr checkpoint (model commands also take the folder).
+    Import(commands::import::Args),
     /// The main job on built-in data: shapes and example meshes through the whole pipeline.
     Demo(commands::demo::Args),
     /// Benchmarks (numbers for the notes; not tests).
@@ -102,6 +104,7 @@ fn main() -> ExitCode {
         Command::Generate(a) => commands::generate::run(*a),
         Command::Eval(a) => commands::eval::run(*a),
         Command::Export(a) => commands::export::run(a),
+        Command::Import(a) => commands::import::run(a),
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };

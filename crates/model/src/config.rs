@@ -37,6 +37,85 @@ impl Arch {
     }
 }
 
+/// Which rotary table each attention uses (method.md §3; official-format.md §3.5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RopeDispatch {
+    /// Each level its own positions: token (face, vertex, coordinate), vertex (face, corner), face
+    /// (face index), as the paper describes.
+    #[default]
+    PerLevel,
+    /// The released code's rule: the token table at every level (rows 0..L−1), except that a
+    /// sequence whose length equals hd/2 gets the 1-D face table; angles computed in f32 as the
+    /// released code does (official-format.md §3.4–3.5).
+    Released,
+}
+
+/// What a rotary table entry does to a pair of head features (official-format.md §7.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RopeSemantics {
+    /// A rotation by the angle (the module as written).
+    #[default]
+    Rotation,
+    /// The released eval script's bf16 cast keeps only the real part of the complex tables: both
+    /// members of each pair are multiplied by cos(angle) and nothing rotates.
+    ReleasedEval,
+}
+
+/// The context tokens the network cross-attends to (method.md §3; official-format.md §3.3, §4).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ContextKind {
+    /// tssr's: a Perceiver point encoder, [latents; time token; flag token] with a learned flag embedding.
+    #[default]
+    Tssr,
+    /// The released code's: the Michelangelo point encoder, [latents; flag token; time token] with
+    /// the diffusers sinusoid embeddings of the flag and of the integer time index.
+    Released {
+        /// The point encoder's own config (its `config.json`).
+        encoder: crate::nn::michelangelo::MichelangeloConfig,
+        /// Width of the time embedding (`time_freq_dim`).
+        time_freq_dim: usize,
+    },
+}
+
+impl ContextKind {
+    /// Whether this is tssr's own context.
+    pub fn is_tssr(&self) -> bool {
+        *self == ContextKind::Tssr
+    }
+}
+
+/// Where a network is wired as the authors' released code is rather than as tssr's own
+/// (issue 14: their checkpoint runs on the same network code, switched here). Every default is
+/// tssr's; a tssr checkpoint's config leaves this out.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Wiring {
+    /// Attention output projections with a bias (the released `to_out`).
+    pub attention_out_bias: bool,
+    /// `condition_interval` counts blocks within each stack (the released rule) rather than over the
+    /// whole hourglass in execution order.
+    pub condition_per_stack: bool,
+    /// SwiGLU hidden width, when not tssr's 4d rounded up to a multiple of 64 (released:
+    /// d·ffn_multiple).
+    pub ffn_hidden: Option<usize>,
+    /// Which rotary table each attention uses.
+    pub rope_dispatch: RopeDispatch,
+    /// What the rotary tables do.
+    pub rope_semantics: RopeSemantics,
+    /// The context tokens.
+    pub context: ContextKind,
+}
+
+impl Wiring {
+    /// Whether everything is tssr's own (what a tssr config leaves out).
+    pub fn is_tssr(&self) -> bool {
+        *self == Wiring::default()
+    }
+}
+
 /// Local attention windows per level, in faces: a query in face f sees keys in faces [f − w, f + w].
 /// `None` is full attention.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -95,6 +174,10 @@ pub struct Config {
     /// i mod 9 and N ([`crate::tssr::signals`]; tssr's addition, off in every preset, TSSR only).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub position_signals: bool,
+    /// Where the network follows the authors' released code (their checkpoint, `tssr import`);
+    /// tssr's own wiring by default.
+    #[serde(default, skip_serializing_if = "Wiring::is_tssr")]
+    pub wiring: Wiring,
 }
 
 impl Config {
@@ -120,6 +203,7 @@ impl Config {
             max_faces: 300,
             norm_eps: 1e-6,
             position_signals: false,
+            wiring: Wiring::default(),
         }
     }
 
@@ -200,14 +284,24 @@ impl Config {
         Ok(cfg)
     }
 
+    /// The scale from the unit frame [−0.5, 0.5]³ to the frame the point encoder takes: 1 for
+    /// tssr's, 1.9 for the released encoder, which was trained on clouds normalised to [−0.95, 0.95]
+    /// (official-format.md §5, "Other facts").
+    pub fn point_scale(&self) -> f32 {
+        match self.wiring.context {
+            ContextKind::Tssr => 1.0,
+            ContextKind::Released { .. } => 1.9,
+        }
+    }
+
     /// Head size d / heads.
     pub fn head_dim(&self) -> usize {
         self.d_model / self.heads
     }
 
-    /// SwiGLU hidden width: 4d rounded up to a multiple of 64.
+    /// SwiGLU hidden width: 4d rounded up to a multiple of 64 unless the wiring says otherwise.
     pub fn ffn_hidden(&self) -> usize {
-        (4 * self.d_model).div_ceil(64) * 64
+        self.wiring.ffn_hidden.unwrap_or((4 * self.d_model).div_ceil(64) * 64)
     }
 
     /// SwiGLU hidden width of the point encoder: 4·d_ctx rounded up to a multiple of 64.
@@ -221,8 +315,10 @@ impl Config {
         [a / 2, b / 2, c, b / 2, a / 2]
     }
 
-    /// Whether the block with global index `i` has condition cross-attention.
-    pub fn has_condition(&self, i: usize) -> bool {
+    /// Whether block `local` of the stack whose first block has global index `first` has condition
+    /// cross-attention (the index that counts is the wiring's).
+    pub fn has_condition(&self, first: usize, local: usize) -> bool {
+        let i = if self.wiring.condition_per_stack { local } else { first + local };
         i.is_multiple_of(self.condition_interval)
     }
 
@@ -258,6 +354,12 @@ impl Config {
         }
         if self.arch == (Arch::Ar { layers: 0 }) {
             return bad("the AR baseline needs at least 1 layer".into());
+        }
+        if !self.wiring.is_tssr() && !self.arch.is_tssr() {
+            return bad("the released wiring is a TSSR network's; the AR baseline has none".into());
+        }
+        if self.wiring.ffn_hidden == Some(0) {
+            return bad("ffn_hidden must be at least 1".into());
         }
         if self.position_signals && !self.arch.is_tssr() {
             return bad("position_signals is a TSSR option; the AR baseline has its own slot embedding".into());

@@ -22,7 +22,7 @@ use tssr_mesh::{geom, Mesh, PointCloud};
 
 use crate::arch::Network;
 use crate::checkpoint;
-use crate::config::Config;
+use crate::config::{Config, RopeSemantics};
 use crate::error::{ModelError, Result};
 use crate::tssr::sampler::{SamplerOptions, StepReport};
 
@@ -116,11 +116,25 @@ pub struct Model {
 
 impl Model {
     /// Load the weights of a checkpoint (an inference checkpoint or a training one, whose optimiser
-    /// state is ignored), checking every name and shape against its config.
+    /// state is ignored), checking every name and shape against its config; or of the authors'
+    /// released checkpoint folder ([`Model::load_official`] with the rotation semantics).
     pub fn load(path: &Path, device: &Device) -> Result<Model> {
+        if path.is_dir() {
+            return Model::load_official(path, RopeSemantics::Rotation, device);
+        }
         let loaded = checkpoint::load_weights(path, device)?;
         let net = Network::new(&loaded.config, VarBuilder::from_varmap(&loaded.varmap, DType::F32, device))?;
         Ok(Model { net, metadata: loaded.metadata })
+    }
+
+    /// The authors' released checkpoint folder (`meshtron_net/`, `point_encoder/`, `tokenizer/`) on
+    /// tssr's network under the released wiring, with RoPE `semantics` (official-format.md §7.1).
+    pub fn load_official(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Model> {
+        let off = crate::official::read(dir, semantics, device)?;
+        let vb = VarBuilder::from_tensors(off.tensors.into_iter().collect(), DType::F32, device);
+        let net = Network::new(&off.config, vb)?;
+        let metadata = BTreeMap::from([("imported_from".to_string(), dir.display().to_string())]);
+        Ok(Model { net, metadata })
     }
 
     /// A model of a network in memory (no metadata).

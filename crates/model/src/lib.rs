@@ -25,6 +25,7 @@ mod error;
 mod eval;
 mod infer;
 pub mod nn;
+pub mod official;
 mod params;
 #[cfg(test)]
 mod test_util;
@@ -33,7 +34,7 @@ pub mod tssr;
 
 pub use arch::{matched_config, Network};
 pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
-pub use config::{Arch, Config, RopeKind, Windows};
+pub use config::{Arch, Config, ContextKind, RopeDispatch, RopeKind, RopeSemantics, Windows, Wiring};
 pub use device::{open as open_device, DeviceChoice, Opened};
 pub use error::{ModelError, Result};
 pub use eval::{

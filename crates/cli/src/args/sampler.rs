@@ -9,21 +9,28 @@ pub enum MethodArg {
     Hybrid,
     /// The sculptor alone (confidence-ordered unmasking).
     MaskOnly,
+    /// The authors' released sampler: argmax sculptor, argmax refiner, classifier re-masking with
+    /// probability (1 − p)·linspace(0.2, 0.9, T); T = 200 unless --steps says.
+    Released,
 }
+
+/// T of the released sampler when --steps is not given (the release's).
+const RELEASED_STEPS: usize = 200;
 
 /// Sampler flags (method.md §5); the defaults are the settings tuned on the validation split.
 #[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SamplerArgs {
-    /// T: denoising steps.
-    #[arg(long, default_value_t = SamplerOptions::default().steps, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=10_000), |v| v as usize))]
-    pub steps: usize,
+    /// T: denoising steps [default: 5; 200 with --method released].
+    #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=10_000), |v| v as usize))]
+    pub steps: Option<usize>,
     /// σ: re-mask the refiner's tokens whose φ confidence is below this.
     #[arg(long, default_value_t = SamplerOptions::default().sigma, allow_negative_numbers = true)]
     pub sigma: f64,
     /// τ: 0 is greedy; above 0 samples from softmax(logits/τ).
     #[arg(long, default_value_t = SamplerOptions::default().temperature, allow_negative_numbers = true)]
     pub temperature: f64,
-    #[arg(long, value_enum, default_value_t = MethodArg::Hybrid)]
+    /// The sampler (`--sampler` is the same flag).
+    #[arg(long, alias = "sampler", value_enum, default_value_t = MethodArg::Hybrid)]
     pub method: MethodArg,
     /// Also re-mask faces that are degenerate or repeat an earlier face (hybrid; an addition to
     /// Algorithm 2): true or false.
@@ -56,13 +63,14 @@ impl SamplerArgs {
             "--temperature must be a finite number ≥ 0, got {}",
             self.temperature
         );
-        let method = match self.method {
-            MethodArg::Hybrid => Method::Hybrid,
-            MethodArg::MaskOnly => Method::MaskOnly,
+        let (method, steps) = match self.method {
+            MethodArg::Hybrid => (Method::Hybrid, SamplerOptions::default().steps),
+            MethodArg::MaskOnly => (Method::MaskOnly, SamplerOptions::default().steps),
+            MethodArg::Released => (Method::Released, RELEASED_STEPS),
         };
         Ok(SamplerOptions {
             method,
-            steps: self.steps,
+            steps: self.steps.unwrap_or(steps),
             sigma: self.sigma,
             temperature: self.temperature,
             remask_invalid: self.remask_invalid,

@@ -25,13 +25,19 @@ pub enum Precision {
     Bf16,
 }
 
+impl Precision {
+    /// The candle dtype.
+    pub fn dtype(self) -> DType {
+        match self {
+            Precision::F32 => DType::F32,
+            Precision::F16 => DType::F16,
+            Precision::Bf16 => DType::BF16,
+        }
+    }
+}
+
 pub fn run(a: Args) -> Result<()> {
-    let dtype = match a.precision {
-        Precision::F32 => DType::F32,
-        Precision::F16 => DType::F16,
-        Precision::Bf16 => DType::BF16,
-    };
-    let bytes = export_weights(&a.checkpoint, &a.out, dtype)?;
+    let bytes = export_weights(&a.checkpoint, &a.out, a.precision.dtype())?;
     eprintln!("{} → {} ({:.1} MB, weights only)", a.checkpoint.display(), a.out.display(), bytes as f64 / 1e6);
     Ok(())
 }

@@ -4,6 +4,7 @@ pub mod detokenize;
 pub mod eval;
 pub mod export;
 pub mod generate;
+pub mod import;
 pub mod info;
 pub mod inspect;
 pub mod metrics;

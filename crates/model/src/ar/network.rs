@@ -15,7 +15,7 @@ use tssr_mesh::tokenizer::{Vocab, TOKENS_PER_FACE};
 
 use crate::config::{Arch, Config, RopeKind};
 use crate::error::{ModelError, Result};
-use crate::nn::block::{Attention, Side};
+use crate::nn::block::{Attention, AttnOptions, Side};
 use crate::nn::encoder::PointEncoder;
 use crate::nn::layers::{Linear, RmsNorm, SwiGlu};
 use crate::nn::rope::{Level, RopeTable};
@@ -38,11 +38,12 @@ pub(crate) struct ArBlock {
 impl ArBlock {
     fn new(cfg: &Config, vb: VarBuilder) -> Result<ArBlock> {
         let (d, h, eps) = (cfg.d_model, cfg.heads, cfg.norm_eps);
+        let opts = AttnOptions::hourglass(cfg);
         Ok(ArBlock {
             n1: RmsNorm::new(d, eps, vb.pp("n1"))?,
-            attn: Attention::new(d, d, h, true, eps, vb.pp("attn"))?,
+            attn: Attention::new(d, d, h, opts, vb.pp("attn"))?,
             n2: RmsNorm::new(d, eps, vb.pp("n2"))?,
-            cross: Attention::new(d, cfg.ctx_dim, h, true, eps, vb.pp("cross"))?,
+            cross: Attention::new(d, cfg.ctx_dim, h, opts, vb.pp("cross"))?,
             n3: RmsNorm::new(d, eps, vb.pp("n3"))?,
             ffn: SwiGlu::new(d, cfg.ffn_hidden(), vb.pp("ffn"))?,
         })

@@ -24,6 +24,24 @@ fn merge_heads(x: &Tensor) -> Result<Tensor> {
     Ok(x.transpose(1, 2)?.reshape((b, s, h * hd))?)
 }
 
+/// How an [`Attention`]'s projections are built.
+#[derive(Clone, Copy, Debug)]
+pub struct AttnOptions {
+    /// Per-head RMSNorm of queries and keys (one gain of the head size, shared by the heads).
+    pub qk_norm: bool,
+    /// A bias on the output projection (the released network's `to_out`; tssr's has none).
+    pub out_bias: bool,
+    /// ε of the qk-norm.
+    pub eps: f64,
+}
+
+impl AttnOptions {
+    /// The options of the hourglass's attentions under `cfg` (qk-norm; the wiring's output bias).
+    pub fn hourglass(cfg: &Config) -> AttnOptions {
+        AttnOptions { qk_norm: true, out_bias: cfg.wiring.attention_out_bias, eps: cfg.norm_eps }
+    }
+}
+
 /// Multi-head attention with optional RMS qk-norm; queries from `x`, keys and values from `mem`
 /// (`mem = x` for self-attention). Rotary positions are applied after the qk-norm.
 #[derive(Clone, Debug)]
@@ -39,11 +57,11 @@ pub struct Attention {
 }
 
 impl Attention {
-    /// Width `d` (queries and output), memory width `d_mem`, with or without qk-norm of ε `eps`.
-    pub fn new(d: usize, d_mem: usize, heads: usize, qk_norm: bool, eps: f64, vb: VarBuilder) -> Result<Attention> {
+    /// Width `d` (queries and output), memory width `d_mem`, `heads` heads.
+    pub fn new(d: usize, d_mem: usize, heads: usize, opts: AttnOptions, vb: VarBuilder) -> Result<Attention> {
         let hd = d / heads;
-        let (q_norm, k_norm) = if qk_norm {
-            (Some(RmsNorm::new(hd, eps, vb.pp("q_norm"))?), Some(RmsNorm::new(hd, eps, vb.pp("k_norm"))?))
+        let (q_norm, k_norm) = if opts.qk_norm {
+            (Some(RmsNorm::new(hd, opts.eps, vb.pp("q_norm"))?), Some(RmsNorm::new(hd, opts.eps, vb.pp("k_norm"))?))
         } else {
             (None, None)
         };
@@ -51,7 +69,7 @@ impl Attention {
             q: Linear::no_bias(d, d, vb.pp("q"))?,
             k: Linear::no_bias(d_mem, d, vb.pp("k"))?,
             v: Linear::no_bias(d_mem, d, vb.pp("v"))?,
-            out: Linear::no_bias(d, d, vb.pp("out"))?,
+            out: if opts.out_bias { Linear::new(d, d, vb.pp("out"))? } else { Linear::no_bias(d, d, vb.pp("out"))? },
             q_norm,
             k_norm,
             heads,
@@ -152,19 +170,20 @@ impl Block {
     /// A block of `cfg`, with condition cross-attention if `with_condition`.
     pub fn new(cfg: &Config, with_condition: bool, vb: VarBuilder) -> Result<Block> {
         let (d, h, eps) = (cfg.d_model, cfg.heads, cfg.norm_eps);
+        let opts = AttnOptions::hourglass(cfg);
         let level = if cfg.level_cross_attention {
-            Some((RmsNorm::new(d, eps, vb.pp("n2"))?, Attention::new(d, d, h, true, eps, vb.pp("level"))?))
+            Some((RmsNorm::new(d, eps, vb.pp("n2"))?, Attention::new(d, d, h, opts, vb.pp("level"))?))
         } else {
             None
         };
         let cond = if with_condition {
-            Some((RmsNorm::new(d, eps, vb.pp("n3"))?, Attention::new(d, cfg.ctx_dim, h, true, eps, vb.pp("cond"))?))
+            Some((RmsNorm::new(d, eps, vb.pp("n3"))?, Attention::new(d, cfg.ctx_dim, h, opts, vb.pp("cond"))?))
         } else {
             None
         };
         Ok(Block {
             n1: RmsNorm::new(d, eps, vb.pp("n1"))?,
-            attn: Attention::new(d, d, h, true, eps, vb.pp("attn"))?,
+            attn: Attention::new(d, d, h, opts, vb.pp("attn"))?,
             level,
             cond,
             n4: RmsNorm::new(d, eps, vb.pp("n4"))?,
@@ -202,7 +221,7 @@ impl Stack {
     /// `n` blocks whose global indices start at `first` (for the condition interval).
     pub fn new(cfg: &Config, n: usize, first: usize, vb: VarBuilder) -> Result<Stack> {
         let blocks = (0..n)
-            .map(|i| Block::new(cfg, cfg.has_condition(first + i), vb.pp(format!("blocks.{i}"))))
+            .map(|i| Block::new(cfg, cfg.has_condition(first, i), vb.pp(format!("blocks.{i}"))))
             .collect::<Result<_>>()?;
         Ok(Stack { blocks, norm: RmsNorm::new(cfg.d_model, cfg.norm_eps, vb.pp("norm"))? })
     }

@@ -1,22 +1,12 @@
-//! The context c (method.md §3): a Perceiver point encoder, a time-step embedding and a task-flag
-//! embedding, concatenated into `[B, L + 2, d_ctx]` context tokens.
+//! tssr's point encoder (method.md §3): a Perceiver over Fourier features of the points.
 
-use candle_core::{DType, Module, Tensor, D};
-use candle_nn::{Embedding, VarBuilder};
+use candle_core::{Module, Tensor, D};
+use candle_nn::VarBuilder;
 
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::nn::block::{Attention, Side};
+use crate::nn::block::{Attention, AttnOptions, Side};
 use crate::nn::layers::{Linear, RmsNorm, SwiGlu};
-
-/// Which network the shared weights act as (the task flag).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Task {
-    /// Mask noise → topology sculptor.
-    Sculptor = 0,
-    /// Uniform noise → shape refiner.
-    Refiner = 1,
-}
 
 /// A pre-norm Perceiver layer: cross-attention from the latents to the points, or self-attention.
 #[derive(Clone, Debug)]
@@ -34,7 +24,7 @@ impl EncoderLayer {
         Ok(EncoderLayer {
             n1: RmsNorm::new(d, eps, vb.pp("n1"))?,
             nk: if cross { Some(RmsNorm::new(d, eps, vb.pp("nk"))?) } else { None },
-            attn: Attention::new(d, d, cfg.heads, false, eps, vb.pp("attn"))?,
+            attn: Attention::new(d, d, cfg.heads, AttnOptions { qk_norm: false, out_bias: false, eps }, vb.pp("attn"))?,
             n2: RmsNorm::new(d, eps, vb.pp("n2"))?,
             ffn: SwiGlu::new(d, cfg.ctx_ffn_hidden(), vb.pp("ffn"))?,
         })
@@ -104,63 +94,5 @@ impl PointEncoder {
             x = layer.forward(&x, None)?;
         }
         Ok(self.norm.forward(&x)?)
-    }
-}
-
-/// Sinusoidal embedding of 1000·t → Linear → SiLU → Linear.
-#[derive(Clone, Debug)]
-pub struct TimeEmbedding {
-    l1: Linear,
-    l2: Linear,
-    dim: usize,
-}
-
-impl TimeEmbedding {
-    /// An embedding of width `dim`.
-    pub fn new(dim: usize, vb: VarBuilder) -> Result<TimeEmbedding> {
-        Ok(TimeEmbedding { l1: Linear::new(dim, dim, vb.pp("l1"))?, l2: Linear::new(dim, dim, vb.pp("l2"))?, dim })
-    }
-
-    /// t `[B]` in [0, 1] → `[B, dim]`.
-    pub fn forward(&self, t: &Tensor) -> Result<Tensor> {
-        let half = self.dim / 2;
-        let f: Vec<f32> = (0..half).map(|i| (-(10_000f32).ln() * i as f32 / half as f32).exp()).collect();
-        let f = Tensor::from_vec(f, (1, half), t.device())?;
-        let a = (t.to_dtype(DType::F32)? * 1000.0)?.unsqueeze(1)?.broadcast_mul(&f)?; // [B, half]
-        let mut e = Tensor::cat(&[a.sin()?, a.cos()?], 1)?;
-        if e.dim(1)? < self.dim {
-            e = e.pad_with_zeros(1, 0, self.dim - e.dim(1)?)?;
-        }
-        let h = candle_nn::ops::silu(&self.l1.forward(&e)?)?;
-        Ok(self.l2.forward(&h)?)
-    }
-}
-
-/// The context tokens: point latents, then the time token, then the flag token.
-#[derive(Clone, Debug)]
-pub struct Context {
-    /// The Perceiver point encoder.
-    pub encoder: PointEncoder,
-    time: TimeEmbedding,
-    flag: Embedding,
-}
-
-impl Context {
-    /// The context modules `cfg` describes, their weights from `vb`.
-    pub fn new(cfg: &Config, vb: VarBuilder) -> Result<Context> {
-        Ok(Context {
-            encoder: PointEncoder::new(cfg, vb.pp("encoder"))?,
-            time: TimeEmbedding::new(cfg.ctx_dim, vb.pp("time"))?,
-            flag: candle_nn::embedding(2, cfg.ctx_dim, vb.pp("flag"))?,
-        })
-    }
-
-    /// latents `[B, L, d_ctx]`, t `[B]`, task → `[B, L + 2, d_ctx]`.
-    pub fn tokens(&self, latents: &Tensor, t: &Tensor, task: Task) -> Result<Tensor> {
-        let b = latents.dim(0)?;
-        let ids = Tensor::full(task as u32, b, latents.device())?;
-        let flag = self.flag.forward(&ids)?.unsqueeze(1)?; // [B, 1, d_ctx]
-        let time = self.time.forward(t)?.unsqueeze(1)?; // [B, 1, d_ctx]
-        Ok(Tensor::cat(&[latents, &time, &flag], 1)?)
     }
 }

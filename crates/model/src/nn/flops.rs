@@ -30,21 +30,21 @@ pub fn hourglass_forward(cfg: &Config, s: usize) -> f64 {
     // The level each stack's level cross-attention reads: tokens (embeddings), tokens, vertices, faces, vertices.
     let mem = [(s, 9), (s, 9), (s / 3, 3), (s / 9, 1), (s / 3, 3)];
     let mut total = 0.0;
-    let mut index = 0;
+    let mut first = 0;
     for (stage, &n) in cfg.stack_sizes().iter().enumerate() {
         let l = lens[stage];
-        for _ in 0..n {
+        for local in 0..n {
             total += attention(l, l, keys_seen(l, windows[stage], per_face[stage]), d, d);
             if cfg.level_cross_attention {
                 let (ml, mpf) = mem[stage];
                 total += attention(l, ml, keys_seen(ml, windows[stage], mpf), d, d);
             }
-            if cfg.has_condition(index) {
+            if cfg.has_condition(first, local) {
                 total += attention(l, ctx, ctx, d, cfg.ctx_dim);
             }
             total += 6.0 * l as f64 * d as f64 * h;
-            index += 1;
         }
+        first += n;
     }
     let (sf, df) = (s as f64, d as f64);
     // down1, down2, up2, up1 and the head.

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use candle_core::{DType, Device, Tensor, D};
 use tssr_mesh::tokenizer::TOKENS_PER_FACE;
 
-use crate::config::RopeKind;
+use crate::config::{Config, RopeDispatch, RopeKind, RopeSemantics};
 use crate::error::Result;
 use tssr_kernels::ops::rope::HostTable;
 
@@ -70,6 +70,20 @@ pub fn angles(pos: &[i64], chunks: &[usize], theta: f64) -> Vec<f64> {
     out
 }
 
+/// Rotation angles of one element as the released code computes them (official-format.md §3.4): in
+/// f32, frequency 1/10000^(2j/w) per chunk of width w (the exponent first, then the power, then 1/x),
+/// times the position.
+fn released_angles(pos: &[i64], chunks: &[usize]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(chunks.iter().sum::<usize>() / 2);
+    for (&p, &c) in pos.iter().zip(chunks) {
+        for j in 0..c / 2 {
+            let f = 1.0 / 10_000f32.powf((2 * j) as f32 / c as f32);
+            out.push((p as f32 * f) as f64);
+        }
+    }
+    out
+}
+
 /// x·cos + rotate_half(x)·sin for tables `[S, hd]` broadcast over `x` `[B, S, H, hd]`.
 fn rotate(x: &Tensor, cos: &Tensor, sin: &Tensor) -> Result<Tensor> {
     let hd = x.dim(D::Minus1)?;
@@ -95,13 +109,56 @@ impl RopeTable {
     /// Tables for positions `0..len` of `level` with head size `hd` and base `theta`.
     pub fn new(kind: RopeKind, level: Level, len: usize, hd: usize, theta: f64, device: &Device) -> Result<RopeTable> {
         let chunks = layout(kind, level, hd);
+        let rows = (0..len).map(|i| angles(&positions(kind, level, i), &chunks, theta));
+        RopeTable::from_angles(rows, len, hd, RopeSemantics::Rotation, device)
+    }
+
+    /// The table of `level` (length `len`) for `cfg`: its kind, dispatch and semantics.
+    pub fn for_level(cfg: &Config, level: Level, len: usize, device: &Device) -> Result<RopeTable> {
+        let hd = cfg.head_dim();
+        match cfg.wiring.rope_dispatch {
+            RopeDispatch::PerLevel => {
+                let chunks = layout(cfg.rope, level, hd);
+                let rows = (0..len).map(|i| angles(&positions(cfg.rope, level, i), &chunks, cfg.rope_theta));
+                RopeTable::from_angles(rows, len, hd, cfg.wiring.rope_semantics, device)
+            }
+            RopeDispatch::Released => {
+                // official-format.md §3.5: the table is picked by the sequence length alone. A length of
+                // hd/2 gets the face table, which has only S/9 rows: the released code fails with a
+                // shape error unless this is the face level.
+                let table = if len == hd / 2 { Level::Face } else { Level::Token };
+                if table == Level::Face && level != Level::Face {
+                    return Err(crate::error::ModelError::Input(format!(
+                        "{len} positions at the {level:?} level equal hd/2 = {}: the released RoPE dispatch \
+                         picks the face table, which is too short (the released code fails here too)",
+                        hd / 2
+                    )));
+                }
+                let chunks = layout(RopeKind::MultiLevel, table, hd);
+                let rows = (0..len).map(|i| released_angles(&positions(RopeKind::MultiLevel, table, i), &chunks));
+                RopeTable::from_angles(rows, len, hd, cfg.wiring.rope_semantics, device)
+            }
+        }
+    }
+
+    /// Tables of `len` rows of hd/2 angles each, in the half layout (each angle for both halves);
+    /// [`RopeSemantics::ReleasedEval`] keeps cos and zeroes sin.
+    fn from_angles(
+        rows: impl Iterator<Item = Vec<f64>>,
+        len: usize,
+        hd: usize,
+        semantics: RopeSemantics,
+        device: &Device,
+    ) -> Result<RopeTable> {
         let mut cos = Vec::with_capacity(len * hd);
         let mut sin = Vec::with_capacity(len * hd);
-        for i in 0..len {
-            let a = angles(&positions(kind, level, i), &chunks, theta);
+        for a in rows {
             for _ in 0..2 {
                 cos.extend(a.iter().map(|x| x.cos() as f32));
-                sin.extend(a.iter().map(|x| x.sin() as f32));
+                match semantics {
+                    RopeSemantics::Rotation => sin.extend(a.iter().map(|x| x.sin() as f32)),
+                    RopeSemantics::ReleasedEval => sin.extend(std::iter::repeat_n(0f32, a.len())),
+                }
             }
         }
         let host = HostTable { cos: Arc::new(cos), sin: Arc::new(sin), len, hd };

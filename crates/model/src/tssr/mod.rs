@@ -4,6 +4,7 @@
 pub mod losses;
 pub mod network;
 pub mod noise;
+pub mod released_sampler;
 pub mod sampler;
 pub mod signals;
 pub mod train_step;

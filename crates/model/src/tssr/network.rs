@@ -8,7 +8,7 @@ use candle_nn::{Embedding, VarBuilder};
 use crate::config::Config;
 use crate::error::{ModelError, Result};
 use crate::nn::block::{Memory, Side, Stack};
-use crate::nn::encoder::{Context, Task};
+use crate::nn::context::{Context, Task};
 use crate::nn::layers::Linear;
 use crate::nn::rope::{Level, RopeTable};
 use crate::tssr::signals::PositionSignals;
@@ -39,8 +39,7 @@ pub struct LevelInputs {
 impl LevelInputs {
     /// `valid`: `[B, S]` u8 (1 = real token) or `None`.
     pub fn new(cfg: &Config, s: usize, valid: Option<&Tensor>, device: &Device) -> Result<LevelInputs> {
-        let hd = cfg.head_dim();
-        let table = |level: Level, len| RopeTable::new(cfg.rope, level, len, hd, cfg.rope_theta, device);
+        let table = |level: Level, len| RopeTable::for_level(cfg, level, len, device);
         let ropes = [table(Level::Token, s)?, table(Level::Vertex, s / 3)?, table(Level::Face, s / TOKENS_PER_FACE)?];
         let masks = match valid {
             None => [None, None, None],

@@ -9,9 +9,10 @@ use tssr_mesh::tokenizer::{FaceCount, FaceGrammar, TokenSeq, Vocab, TOKENS_PER_F
 use tssr_mesh::PointCloud;
 
 use super::noise::kappa;
+use super::released_sampler;
 use crate::config::Config;
 use crate::error::{ModelError, Result};
-use crate::nn::encoder::Task;
+use crate::nn::context::Task;
 use crate::tssr::network::{LevelInputs, TssrNet};
 
 /// Which sampler.
@@ -23,6 +24,10 @@ pub enum Method {
     Hybrid,
     /// The sculptor alone, unmasking its most confident predictions on the κ schedule.
     MaskOnly,
+    /// The authors' released sampler ([`crate::tssr::released_sampler`]): argmax sculptor, argmax
+    /// refiner and a classifier pass per step, re-masking with probability (1 − p)·s_k; T = 200 in
+    /// the release. The other options do not apply (it is the release, exactly).
+    Released,
 }
 
 /// Sampler settings.
@@ -100,16 +105,18 @@ pub struct StepReport<'a> {
     pub masked: usize,
 }
 
-/// The network's point-cloud input `[1, P, 6]` for `cloud` (in the unit frame), which must have
-/// exactly the config's point count ([`PointCloud`] holds only finite values).
+/// The network's point-cloud input `[1, P, 6]` for `cloud` (in the unit frame, scaled to the
+/// encoder's frame by [`Config::point_scale`]), which must have exactly the config's point count
+/// ([`PointCloud`] holds only finite values).
 pub fn cloud_tensor(cfg: &Config, cloud: &PointCloud, device: &Device) -> Result<Tensor> {
     let p = cfg.points;
     if cloud.len() != p {
         return Err(ModelError::Input(format!("the model takes {p} points, got {}", cloud.len())));
     }
+    let scale = cfg.point_scale();
     let mut v = Vec::with_capacity(p * 6);
     for (q, n) in cloud.points().iter().zip(cloud.normals()) {
-        v.extend_from_slice(q);
+        v.extend(q.iter().map(|c| c * scale));
         v.extend_from_slice(n);
     }
     Ok(Tensor::from_vec(v, (1, p, 6), device)?)
@@ -177,6 +184,28 @@ fn prob_of(row: &[f32], c: u32) -> f32 {
     (row[c as usize] - m).exp() / z
 }
 
+/// The point latents of `points` `[1, P, 6]`: for an encoder with a KL layer (the released
+/// Michelangelo) a posterior sample with ε ~ N(0, 1) from `rng`, as the released pipeline samples it.
+pub fn encode(net: &TssrNet, points: &Tensor, rng: &mut impl Rng) -> Result<Tensor> {
+    let encoder = &net.context.encoder;
+    match encoder.posterior_shape() {
+        None => encoder.forward(points),
+        Some((l, e)) => {
+            let b = points.dim(0)?;
+            let eps: Vec<f32> = (0..b * l * e).map(|_| standard_normal(rng)).collect();
+            let eps = Tensor::from_vec(eps, (b, l, e), points.device())?;
+            encoder.latents(points, crate::nn::michelangelo::Posterior::Sample(&eps))
+        }
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+fn standard_normal(rng: &mut impl Rng) -> f32 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
 /// Generate `faces` faces for `cloud`: exactly 9N coordinate tokens after `opts.steps` steps (fewer
 /// with `early_stop` when a step re-masks nothing).
 ///
@@ -202,9 +231,9 @@ pub fn sample_tokens(
     let v = cfg.bins as usize;
     let s = faces.tokens();
     let points = cloud_tensor(cfg, cloud, &device)?;
-    let latents = net.context.encoder.forward(&points)?;
-    let levels = LevelInputs::new(cfg, s, None, &device)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let latents = encode(net, &points, &mut rng)?;
+    let levels = LevelInputs::new(cfg, s, None, &device)?;
     let mask = vocab.mask();
     let t_steps = opts.steps;
 
@@ -218,6 +247,14 @@ pub fn sample_tokens(
         };
         Ok((l, c))
     };
+
+    if opts.method == Method::Released {
+        let mut pass = |x: &[u32], t: u32, task: Task, conf: bool| logits_of(x, t as f64 / 1000.0, task, conf);
+        let out = released_sampler::run(&mut pass, s, v, mask, t_steps, &mut rng, |k, z, masked| {
+            on_step(&StepReport { step: k, steps: t_steps, tokens: z, masked })
+        })?;
+        return Ok(TokenSeq::new(out)?);
+    }
 
     let mut x = vec![mask; s];
     for k in 0..t_steps {
@@ -269,6 +306,7 @@ pub fn sample_tokens(
                     break;
                 }
             }
+            Method::Released => unreachable!("returned above"),
             Method::MaskOnly => {
                 let (lm, _) = logits_of(&x, t, Task::Sculptor, false)?;
                 let mut cands: Vec<(f32, usize, u32)> = (0..s)

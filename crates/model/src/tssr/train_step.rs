@@ -8,7 +8,7 @@ use rand::Rng;
 use super::losses::{connection_loss, weighted_bce_with_logits};
 use super::noise::{draw_t, mask_noise};
 use crate::error::Result;
-use crate::nn::encoder::Task;
+use crate::nn::context::Task;
 use crate::train::batch::Batch;
 use crate::train::loss::{mask_f32, weighted_cross_entropy, StepLosses};
 use crate::train::optim::AdamW;

@@ -8,7 +8,7 @@ use tssr_mesh::tokenizer::Vocab;
 
 use crate::data::{derive, Item, TAG_VALIDATION};
 use crate::error::Result;
-use crate::nn::encoder::Task;
+use crate::nn::context::Task;
 use crate::train::batch::Batch;
 use crate::train::loss::{mask_f32, weighted_cross_entropy, Validation};
 use crate::tssr::network::{LevelInputs, TssrNet};

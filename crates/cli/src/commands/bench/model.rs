@@ -7,7 +7,7 @@ use anyhow::Result;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
-use tssr_model::nn::encoder::Task;
+use tssr_model::nn::context::Task;
 use tssr_model::nn::flops;
 use tssr_model::train::batch::Batch;
 use tssr_model::train::optim::{AdamW, AdamWConfig};

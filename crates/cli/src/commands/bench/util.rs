@@ -7,7 +7,7 @@ use candle_core::{Device, Tensor};
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize, TokenSeq, TokenizerOptions, UpAxis, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::Mesh;
-use tssr_model::nn::encoder::Task;
+use tssr_model::nn::context::Task;
 use tssr_model::train::batch::Batch;
 use tssr_model::tssr::network::{LevelInputs, TssrNet};
 
