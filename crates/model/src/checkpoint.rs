@@ -76,6 +76,15 @@ fn read_header(path: &Path, bytes: &[u8]) -> Result<(Config, BTreeMap<String, St
     Ok((cfg, md))
 }
 
+/// The file memory-mapped: a checkpoint of the released 2B model is 4–9 GB, and reading it into a
+/// buffer before widening its tensors would hold it twice.
+pub(crate) fn map(path: &Path) -> Result<memmap2::Mmap> {
+    let f = std::fs::File::open(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    // SAFETY: opened read-only and only read while mapped; checkpoints are written by rename
+    // (atomically), so a writer never changes the bytes of a mapped file.
+    unsafe { memmap2::Mmap::map(&f) }.map_err(|e| err(path, format!("cannot map: {e}")))
+}
+
 /// The error for tensors that do not fit: `what`, then the first 12 problems and how many more.
 fn mismatch(path: &Path, what: &str, mut problems: Vec<String>) -> ModelError {
     let n = problems.len();
@@ -84,9 +93,12 @@ fn mismatch(path: &Path, what: &str, mut problems: Vec<String>) -> ModelError {
     err(path, format!("{what}: {}{more}", problems.join("; ")))
 }
 
-/// Describe a checkpoint without loading its tensors.
+/// Describe a checkpoint (or the authors' released folder) without loading its tensors.
 pub fn describe(path: &Path) -> Result<CheckpointInfo> {
-    let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    if path.is_dir() {
+        return crate::official::folder::describe(path);
+    }
+    let bytes = map(path)?;
     let (config, metadata) = read_header(path, &bytes)?;
     let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| err(path, format!("corrupt: {e}")))?;
     let parameters = st.tensors().iter().map(|(_, v)| v.shape().iter().product::<usize>()).sum();
@@ -105,7 +117,7 @@ pub struct Loaded {
 /// Load a checkpoint, checking every model weight's name and shape against what its config builds.
 /// Tensors whose names start with one of `extra_prefixes` are returned in [`Loaded::extra`].
 pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loaded> {
-    let bytes = std::fs::read(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    let bytes = map(path)?;
     let (config, metadata) = read_header(path, &bytes)?;
     let tensors =
         candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| err(path, format!("corrupt: {e}")))?;

@@ -189,7 +189,8 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
     let gt_faces = gt_tokens.num_faces();
     let mut rng = ChaCha8Rng::seed_from_u64(derive(opts.seed, 1, i));
     let asked = opts.strategy.faces(gt_faces, model.config().max_faces, &mut rng);
-    let condition = Condition::from_mesh(&case.mesh, case.up, model.config().points, derive(opts.seed, 2, i))?;
+    let input = tssr_mesh::io::Input::Mesh(case.mesh.clone());
+    let condition = Condition::for_model(&input, case.up, model.config(), derive(opts.seed, 2, i))?;
     let sampler = SamplerOptions { seed: derive(opts.sampler.seed, 3, i), ..opts.sampler };
     let start = Instant::now();
     let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, |_| {})?;

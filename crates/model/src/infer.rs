@@ -45,6 +45,22 @@ impl Condition {
         }
     }
 
+    /// The condition `cfg`'s network takes for `input`: tssr's models take `cfg.points` area-uniform
+    /// samples; the released encoder takes what the released data pipeline made (official-format.md
+    /// §5, "Other facts"): 10000/49152 more random surface samples than it takes, reduced to
+    /// `cfg.points` by farthest-point sampling (from point 0: the release's bucket FPS is random).
+    pub fn for_model(input: &Input, up: UpAxis, cfg: &Config, seed: u64) -> Result<Condition> {
+        if cfg.wiring.context.is_tssr() {
+            return Condition::from_input(input, up, cfg.points, seed);
+        }
+        let n = cfg.points;
+        let oversampled = Condition::from_input(input, up, n + (n * 10_000).div_ceil(49_152), seed)?;
+        let keep = crate::nn::michelangelo::farthest_point_sampling(oversampled.cloud.points(), n);
+        let pick = |v: &[[f32; 3]]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        let cloud = PointCloud::new(pick(oversampled.cloud.points()), Some(pick(oversampled.cloud.normals())))?;
+        Ok(Condition { cloud, frame: oversampled.frame })
+    }
+
     /// Sample `points` area-uniform points (with face normals) from `mesh`, read with up axis `up`.
     /// An empty or zero-area mesh is refused (by the frame fit and the surface sampler).
     pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
@@ -251,6 +267,35 @@ mod tests {
         assert!(e.contains("no normals"), "{e}");
         let e = Condition::from_points(&PointCloud::default(), UpAxis::Z, p, 0).unwrap_err().to_string();
         assert!(e.contains("empty"), "{e}");
+    }
+
+    /// The released encoder's input: oversampled, reduced by FPS to its point count, which spreads
+    /// the points more evenly than the same number of area-uniform samples.
+    #[test]
+    fn released_conditions_are_farthest_point_subsets() {
+        let mut cfg = Config { points: 128, ..Config::micro() };
+        cfg.wiring.context = crate::config::ContextKind::Released {
+            encoder: crate::nn::michelangelo::MichelangeloConfig::default(),
+            time_freq_dim: 8,
+        };
+        let shape = tssr_mesh::shapes::procedural(3, &Default::default()).mesh;
+        let input = Input::Mesh(shape.clone());
+        let fps = Condition::for_model(&input, UpAxis::Z, &cfg, 4).unwrap();
+        assert_eq!(fps.cloud.len(), 128);
+        assert_eq!(Condition::for_model(&input, UpAxis::Z, &cfg, 4).unwrap().cloud.points(), fps.cloud.points());
+        let uniform = Condition::from_mesh(&shape, UpAxis::Z, 128, 4).unwrap();
+        let spacing = |c: &PointCloud| {
+            let p = c.points();
+            (0..p.len())
+                .map(|i| {
+                    (0..p.len())
+                        .filter(|&j| j != i)
+                        .map(|j| (0..3).map(|a| ((p[i][a] - p[j][a]) as f64).powi(2)).sum::<f64>())
+                        .fold(f64::MAX, f64::min)
+                })
+                .fold(f64::MAX, f64::min)
+        };
+        assert!(spacing(&fps.cloud) > spacing(&uniform.cloud), "FPS spreads the points");
     }
 
     #[test]

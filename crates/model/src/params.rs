@@ -61,7 +61,8 @@ pub fn parameter_counts(cfg: &Config) -> Result<BTreeMap<String, usize>> {
 
 /// The part a parameter belongs to.
 fn part_of(name: &str) -> &'static str {
-    if name.starts_with("context.encoder") || name.starts_with("encoder.") {
+    if name.starts_with("context.encoder") || name.starts_with("context.point_encoder") || name.starts_with("encoder.")
+    {
         "encoder"
     } else if name.starts_with("blocks.") || name.starts_with("slot") || name.starts_with("norm") {
         "decoder" // the AR baseline

@@ -53,7 +53,7 @@ pub fn run(a: Args) -> Result<()> {
     let model = a.checkpoint.load()?;
     model.check_faces(faces).map_err(|e| anyhow::anyhow!("--faces: {e}"))?;
     let input = a.input_limits.read_input(&a.input)?;
-    let cond = Condition::from_input(&input, a.up.into(), model.config().points, a.seed)
+    let cond = Condition::for_model(&input, a.up.into(), model.config(), a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
     let bar_len = model.network().step_reports(&opts);

@@ -257,6 +257,35 @@ mod tests {
         assert!((f - v).abs() > 1e-3 && (v - c).abs() > 1e-3 && (f - c).abs() > 1e-3, "{f} {v} {c}");
     }
 
+    /// official-format.md §3.5: the released dispatch gives every level the token table (rows 0..L−1),
+    /// except that a length of hd/2 gets the face table, which only the face level can hold.
+    #[test]
+    fn the_released_dispatch_picks_tables_by_length() {
+        let mut cfg = crate::config::Config { d_model: 40, heads: 4, ..crate::config::Config::tiny() }; // hd 10
+        let dev = Device::Cpu;
+        let per_level = cfg.clone();
+        cfg.wiring.rope_dispatch = RopeDispatch::Released;
+        let host = |t: &RopeTable| t.sin.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let close = |a: &[f32], b: &[f32]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4);
+        let token = host(&RopeTable::for_level(&per_level, Level::Token, 60, &dev).unwrap());
+        // The face level with F ≠ 5: token-table rows 0..F−1 (face index p read as token position p).
+        let f20 = host(&RopeTable::for_level(&cfg, Level::Face, 20, &dev).unwrap());
+        assert!(close(&f20, &token[..20 * 10]));
+        let v60 = host(&RopeTable::for_level(&cfg, Level::Vertex, 60, &dev).unwrap());
+        assert!(close(&v60, &token));
+        // F = hd/2 = 5: the 1-D face table.
+        let f5 = host(&RopeTable::for_level(&cfg, Level::Face, 5, &dev).unwrap());
+        assert!(close(&f5, &host(&RopeTable::for_level(&per_level, Level::Face, 5, &dev).unwrap())));
+        assert!(!close(&f5, &token[..5 * 10]));
+        // A vertex or token level of hd/2 positions: the released code fails, so do we.
+        cfg.d_model = 48; // hd 12, hd/2 = 6 = 3F for F = 2
+        let e = RopeTable::for_level(&cfg, Level::Vertex, 6, &dev).unwrap_err().to_string();
+        assert!(e.contains("too short"), "{e}");
+        // released-eval semantics: cos kept, sin zero.
+        cfg.wiring.rope_semantics = RopeSemantics::ReleasedEval;
+        assert!(host(&RopeTable::for_level(&cfg, Level::Token, 18, &dev).unwrap()).iter().all(|&s| s == 0.0));
+    }
+
     #[test]
     fn level_positions() {
         assert_eq!(positions(RopeKind::MultiLevel, Level::Token, 22), vec![2, 1, 1]);

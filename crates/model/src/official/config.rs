@@ -183,3 +183,66 @@ pub fn translate(
     cfg.validate().map_err(|e| bad(path, e.to_string()))?;
     Ok(cfg)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 2B network's config (official-format.md §1.2: flow_mash.yaml + the handler's overrides).
+    fn net_2b() -> MeshtronConfig {
+        serde_json::from_str(
+            r#"{"_class_name": "MeshtronNet", "dim": 2048, "context_dim": 768, "n_heads": 16, "n_kv_heads": 16,
+                "depth": [4, 10, 10], "shorten_factor": 3, "updown_sample_type": "linear", "vocab_size": 1028,
+                "n_sliding_triangles": 4000, "ffn_multiple": 4, "qk_norm": "rms_norm", "condition_interval": 4,
+                "max_infer_triangles": 64000, "num_timesteps": 1000, "time_freq_dim": 768, "codebook_size": 1024,
+                "noise_type": "mask", "theta_rotary_emb": 1000000.0, "RoPE": "3d", "Alibi": false,
+                "metric_induced": false}"#,
+        )
+        .unwrap()
+    }
+
+    fn encoder_768() -> MichelangeloConfig {
+        MichelangeloConfig { width: 768, point_feats: 3, ..MichelangeloConfig::default() }
+    }
+
+    fn tokenizer(r: usize) -> TokenizerConfig {
+        serde_json::from_str(&format!(r#"{{"n_discrete_size": {r}, "bos_len": 9, "eos_len": 9}}"#)).unwrap()
+    }
+
+    /// The translated 2B config builds exactly the released network's parameters: 2,179,476,481 real
+    /// parameters in §2.1, less `null_condition` (1 × 3072 × 768, unused and not loaded).
+    #[test]
+    fn the_2b_network_has_the_released_parameter_count() {
+        let p = Path::new("meshtron_net/config.json");
+        let cfg = translate(p, &net_2b(), &encoder_768(), &tokenizer(1024), RopeSemantics::Rotation).unwrap();
+        let counts = crate::params::parameter_counts(&cfg).unwrap();
+        let without_encoder = counts["total"] - counts["encoder"];
+        assert_eq!(without_encoder, 2_179_476_481 - 3072 * 768);
+        // §2.1: the blocks with condition cross-attention: 1 + 3 + 2 + 2 + 1 of 2, 5, 10, 5, 2.
+        let with_cond = crate::params::parameter_shapes(&cfg)
+            .unwrap()
+            .keys()
+            .filter(|k| k.ends_with(".cond.q.weight"))
+            .cloned()
+            .collect::<Vec<_>>();
+        assert_eq!(with_cond.len(), 9, "{with_cond:?}");
+    }
+
+    #[test]
+    fn configs_the_port_cannot_run_are_refused_by_name() {
+        let p = Path::new("meshtron_net/config.json");
+        let enc = encoder_768();
+        let tok = tokenizer(1024);
+        let refuse = |net: MeshtronConfig, tok: &TokenizerConfig, what: &str| {
+            let e = translate(p, &net, &enc, tok, RopeSemantics::Rotation).unwrap_err().to_string();
+            assert!(e.contains(what) && e.contains("meshtron_net/config.json"), "{e}");
+        };
+        refuse(MeshtronConfig { n_kv_heads: 4, ..net_2b() }, &tok, "grouped-query");
+        refuse(MeshtronConfig { shorten_factor: 2, ..net_2b() }, &tok, "shorten_factor");
+        refuse(MeshtronConfig { qk_norm: None, ..net_2b() }, &tok, "qk_norm");
+        refuse(MeshtronConfig { vocab_size: 1030, ..net_2b() }, &tok, "vocab_size");
+        refuse(net_2b(), &tokenizer(512), "n_discrete_size");
+        let e = serde_json::from_str::<MeshtronConfig>(r#"{"dim": 8, "bogus": 1}"#).unwrap_err().to_string();
+        assert!(e.contains("bogus"), "{e}");
+    }
+}

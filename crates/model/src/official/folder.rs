@@ -43,33 +43,7 @@ pub struct Official {
 /// Read the released folder `dir` with RoPE `semantics`, checking every tensor's name and shape
 /// against the network its config builds.
 pub fn read(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Official> {
-    if !dir.is_dir() {
-        return Err(bad(
-            dir,
-            "not a folder (a released checkpoint is a folder with meshtron_net/, point_encoder/, tokenizer/)",
-        ));
-    }
-    for part in [NET, ENCODER] {
-        let c = dir.join(part).join("config.json");
-        if !c.is_file() {
-            return Err(bad(
-                &c,
-                "missing: not a released TSSR checkpoint folder (meshtron_net/, point_encoder/, tokenizer/)",
-            ));
-        }
-    }
-    let tok_path = dir.join(TOKENIZER).join("tokenizer_config.json");
-    if !tok_path.is_file() {
-        return Err(bad(&tok_path, "missing: the released folder's tokenizer config"));
-    }
-    let net_path = dir.join(NET).join("config.json");
-    let net: MeshtronConfig = read_json(&net_path)?;
-    let encoder_path = dir.join(ENCODER).join("config.json");
-    let text = std::fs::read_to_string(&encoder_path).map_err(|e| bad(&encoder_path, format!("cannot read: {e}")))?;
-    let encoder = MichelangeloConfig::from_json(&text).map_err(|e| bad(&encoder_path, e.to_string()))?;
-    let tokenizer: TokenizerConfig = read_json(&tok_path)?;
-    let config = translate(&net_path, &net, &encoder, &tokenizer, semantics)?;
-
+    let config = read_config(dir, semantics)?;
     let hd = config.head_dim();
     let expected = parameter_shapes(&config)?;
     let mut tensors = BTreeMap::new();
@@ -77,7 +51,7 @@ pub fn read(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Off
     let mut stored_dtype = DType::F32;
     for (part, prefix) in [(NET, ""), (ENCODER, "context.point_encoder.")] {
         for file in weight_files(&dir.join(part))? {
-            let mmap = map(&file)?;
+            let mmap = crate::checkpoint::map(&file)?;
             let st = safetensors::SafeTensors::deserialize(&mmap).map_err(|e| bad(&file, format!("corrupt: {e}")))?;
             for (name, view) in st.tensors() {
                 let Some(ours) = tssr_name(part, &name).map(|n| format!("{prefix}{n}")) else { continue };
@@ -121,6 +95,54 @@ pub fn read(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Off
     Ok(Official { config, tensors, stored_dtype })
 }
 
+/// The tssr config of the released folder `dir` (its three config files), with RoPE `semantics`.
+pub fn read_config(dir: &Path, semantics: RopeSemantics) -> Result<Config> {
+    if !dir.is_dir() {
+        return Err(bad(
+            dir,
+            "not a folder (a released checkpoint is a folder with meshtron_net/, point_encoder/, tokenizer/)",
+        ));
+    }
+    for part in [NET, ENCODER] {
+        let c = dir.join(part).join("config.json");
+        if !c.is_file() {
+            return Err(bad(
+                &c,
+                "missing: not a released TSSR checkpoint folder (meshtron_net/, point_encoder/, tokenizer/)",
+            ));
+        }
+    }
+    let tok_path = dir.join(TOKENIZER).join("tokenizer_config.json");
+    if !tok_path.is_file() {
+        return Err(bad(&tok_path, "missing: the released folder's tokenizer config"));
+    }
+    let net_path = dir.join(NET).join("config.json");
+    let net: MeshtronConfig = read_json(&net_path)?;
+    let encoder_path = dir.join(ENCODER).join("config.json");
+    let text = std::fs::read_to_string(&encoder_path).map_err(|e| bad(&encoder_path, format!("cannot read: {e}")))?;
+    let encoder = MichelangeloConfig::from_json(&text).map_err(|e| bad(&encoder_path, e.to_string()))?;
+    let tokenizer: TokenizerConfig = read_json(&tok_path)?;
+    translate(&net_path, &net, &encoder, &tokenizer, semantics)
+}
+
+/// What the released folder `dir` holds, from its config files and safetensors headers only.
+pub fn describe(dir: &Path) -> Result<crate::checkpoint::CheckpointInfo> {
+    let config = read_config(dir, RopeSemantics::Rotation)?;
+    let (mut tensors, mut parameters, mut bytes) = (0, 0, 0);
+    for part in [NET, ENCODER] {
+        for file in weight_files(&dir.join(part))? {
+            let mmap = crate::checkpoint::map(&file)?;
+            let (_, meta) =
+                safetensors::SafeTensors::read_metadata(&mmap).map_err(|e| bad(&file, format!("corrupt: {e}")))?;
+            tensors += meta.tensors().len();
+            parameters += meta.tensors().values().map(|t| t.shape.iter().product::<usize>()).sum::<usize>();
+            bytes += mmap.len() as u64;
+        }
+    }
+    let metadata = BTreeMap::from([("released_folder".to_string(), dir.display().to_string())]);
+    Ok(crate::checkpoint::CheckpointInfo { config, metadata, tensors, parameters, bytes })
+}
+
 /// The weight files of a component: one safetensors file, or the shards its index names (§1.1).
 fn weight_files(part: &Path) -> Result<Vec<PathBuf>> {
     let single = part.join(WEIGHTS);
@@ -150,13 +172,6 @@ fn weight_files(part: &Path) -> Result<Vec<PathBuf>> {
             }
         })
         .collect()
-}
-
-fn map(file: &Path) -> Result<memmap2::Mmap> {
-    let f = std::fs::File::open(file).map_err(|e| bad(file, format!("cannot read: {e}")))?;
-    // SAFETY: the file is opened read-only and only read while mapped; a concurrent writer could
-    // change the bytes under us, which safetensors' parsing tolerates as corrupt data.
-    unsafe { memmap2::Mmap::map(&f) }.map_err(|e| bad(file, format!("cannot map: {e}")))
 }
 
 /// Stack prefixes: the released name, tssr's name (§2.1).

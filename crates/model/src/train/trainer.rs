@@ -119,6 +119,15 @@ impl Trainer {
         device: &Device,
         wall_before: f64,
     ) -> Result<Trainer> {
+        if !config.wiring.context.is_tssr() {
+            // The data pipeline feeds tssr's frame and a point count per item; the released encoder
+            // wants the [−0.95, 0.95] frame and a posterior sample, which training does not do yet.
+            return Err(crate::error::ModelError::Config(
+                "training the released network (its Michelangelo context) is not supported: it runs for \
+                 inference only"
+                    .into(),
+            ));
+        }
         let vocab = Vocab::new(config.bins)?;
         let (data, scans) = Dataset::new(settings.data.clone(), settings.seed, vocab, config.points)?;
         let opt = AdamW::new(&varmap, settings.optim)?;
