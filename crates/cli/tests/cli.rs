@@ -278,3 +278,70 @@ fn ar_baseline_trains_generates_and_evaluates() {
         assert_eq!(o.status.code(), Some(2), "a bad --device is a usage error: {}", stderr(&o));
     }
 }
+
+/// The built-in model travels with the binary: a copy outside the source tree, run from another
+/// directory, generates with it (issue 15 §0), and a released checkpoint folder is taken as
+/// `--checkpoint` and imported (issue 14).
+#[test]
+fn a_copied_binary_carries_the_builtin_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = dir.path().join("tssr");
+    std::fs::copy(env!("CARGO_BIN_EXE_tssr"), &bin).unwrap();
+    let input = tetra_obj(dir.path());
+    let out = dir.path().join("out.obj");
+    let o = std::process::Command::new(&bin)
+        .current_dir(dir.path())
+        .args(["generate", "--input", s(&input), "--faces", "8", "--steps", "2", "--out", s(&out)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file());
+    let info = std::process::Command::new(&bin).args(["info", "--config", "builtin"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&info.stdout).contains("tiny-v64"));
+}
+
+#[test]
+fn the_released_folder_is_a_checkpoint_and_imports() {
+    let folder = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/official-fixture/dev/official"));
+    if !folder.is_dir() {
+        eprintln!("SKIPPED: the official fixture is not at {} (../shared is absent)", folder.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let input = tetra_obj(dir.path());
+    let ckpt = dir.path().join("official.safetensors");
+    let o = tssr(&["import", s(folder), "--out", s(&ckpt), "--rope", "released-eval"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = tssr(&["info", "--checkpoint", s(&ckpt), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["config"]["wiring"]["rope_semantics"], "released-eval");
+    for (checkpoint, method) in [(folder, "released"), (ckpt.as_path(), "hybrid")] {
+        let out = dir.path().join(format!("{method}.obj"));
+        let o = tssr(&[
+            "generate",
+            "--checkpoint",
+            s(checkpoint),
+            "--input",
+            s(&input),
+            "--faces",
+            "6",
+            "--method",
+            method,
+            "--steps",
+            "3",
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{method}: {}", stderr(&o));
+        assert!(stderr(&o).contains("in 3 steps"), "{}", stderr(&o));
+    }
+    // Not a released folder: refused, naming what is missing, nothing written.
+    let out = dir.path().join("never.obj");
+    let o = tssr(&["generate", "--checkpoint", s(dir.path()), "--input", s(&input), "--faces", "6", "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("meshtron_net/config.json"), "{}", stderr(&o));
+    assert!(!out.exists());
+    let o = tssr(&["import", s(dir.path()), "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(!out.exists());
+}

@@ -117,10 +117,14 @@ pub struct Loaded {
 /// Load a checkpoint, checking every model weight's name and shape against what its config builds.
 /// Tensors whose names start with one of `extra_prefixes` are returned in [`Loaded::extra`].
 pub fn load(path: &Path, device: &Device, extra_prefixes: &[&str]) -> Result<Loaded> {
-    let bytes = map(path)?;
-    let (config, metadata) = read_header(path, &bytes)?;
+    load_bytes(path, &map(path)?, device, extra_prefixes)
+}
+
+/// [`load`] of a checkpoint's bytes; `path` names it in errors.
+pub fn load_bytes(path: &Path, bytes: &[u8], device: &Device, extra_prefixes: &[&str]) -> Result<Loaded> {
+    let (config, metadata) = read_header(path, bytes)?;
     let tensors =
-        candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| err(path, format!("corrupt: {e}")))?;
+        candle_core::safetensors::load_buffer(bytes, device).map_err(|e| err(path, format!("corrupt: {e}")))?;
     let expected = parameter_shapes(&config)?;
 
     let mut problems = Vec::new();

@@ -153,6 +153,11 @@ impl Model {
         Ok(Model { net, metadata })
     }
 
+    /// A model of a network and its checkpoint's metadata.
+    pub(crate) fn from_parts(net: Network, metadata: BTreeMap<String, String>) -> Model {
+        Model { net, metadata }
+    }
+
     /// A model of a network in memory (no metadata).
     pub fn from_network(net: Network) -> Model {
         Model { net, metadata: BTreeMap::new() }

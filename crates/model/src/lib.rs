@@ -17,6 +17,7 @@
 
 pub mod ar;
 mod arch;
+pub mod builtin;
 mod checkpoint;
 mod config;
 pub mod data;

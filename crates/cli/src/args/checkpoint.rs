@@ -7,10 +7,8 @@ use candle_core::Device;
 use tssr_model::DeviceChoice;
 use tssr_model::Model;
 
-/// The built-in model (committed under `weights/`, see `weights/README.md`).
-pub const BUILTIN_WEIGHTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/tssr-tiny-v64.safetensors");
-/// The built-in model's config (the default of the benchmarks that build random-weight networks).
-pub const BUILTIN_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/tiny-v64.toml");
+/// `--config` of the benchmarks that build random-weight networks: the built-in model's config.
+pub const BUILTIN_CONFIG: &str = "builtin";
 
 /// Where the model runs.
 #[derive(clap::Args, Clone, Copy, Debug)]
@@ -31,16 +29,29 @@ impl DeviceArg {
 
 #[derive(clap::Args, Clone, Debug)]
 pub struct CheckpointArg {
-    /// Model checkpoint (an inference or a training checkpoint). Default: the built-in model.
-    #[arg(long, default_value = BUILTIN_WEIGHTS)]
-    pub checkpoint: PathBuf,
+    /// Model checkpoint: an inference or a training checkpoint, or the authors' released folder.
+    /// Default: the built-in model (embedded in this binary).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
     #[command(flatten)]
     pub device: DeviceArg,
 }
 
 impl CheckpointArg {
     pub fn load(&self) -> Result<Model> {
-        load_model(&self.checkpoint, &self.device.open()?)
+        let device = self.device.open()?;
+        match &self.checkpoint {
+            Some(p) => load_model(p, &device),
+            None => Ok(Model::builtin(&device)?),
+        }
+    }
+
+    /// What the log calls the model.
+    pub fn name(&self) -> String {
+        match &self.checkpoint {
+            Some(p) => p.display().to_string(),
+            None => tssr_model::builtin::NAME.to_string(),
+        }
     }
 }
 

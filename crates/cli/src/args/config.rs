@@ -5,8 +5,11 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use tssr_model::Config;
 
-/// Resolve `--config NAME|FILE`.
+/// Resolve `--config NAME|FILE` (`builtin`: the built-in model's).
 pub fn resolve_config(spec: &str) -> Result<Config> {
+    if spec == super::checkpoint::BUILTIN_CONFIG {
+        return Ok(tssr_model::Model::builtin(&candle_core::Device::Cpu)?.config().clone());
+    }
     if let Some(c) = Config::preset(spec) {
         return Ok(c);
     }

@@ -53,7 +53,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     eprintln!(
         "built-in model {} ({} training steps), T = {}, σ = {}: {} inputs",
-        a.checkpoint.checkpoint.display(),
+        a.checkpoint.name(),
         model.trained_steps().map_or("?".into(), |s| s.to_string()),
         opts.sampler.steps,
         opts.sampler.sigma,
