@@ -52,6 +52,9 @@ enum Command {
     Export(commands::export::Args),
     /// The authors' released checkpoint folder → a tssr checkpoint (model commands also take the folder).
     Import(commands::import::Args),
+    /// Tools for the released checkpoint: `replay` a fixture of the official code's outputs.
+    #[command(subcommand)]
+    Official(commands::official::Official),
     /// The main job on built-in data: shapes and example meshes through the whole pipeline.
     Demo(commands::demo::Args),
     /// Benchmarks (numbers for the notes; not tests).
@@ -105,6 +108,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => commands::eval::run(*a),
         Command::Export(a) => commands::export::run(a),
         Command::Import(a) => commands::import::run(a),
+        Command::Official(o) => commands::official::run(o),
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };

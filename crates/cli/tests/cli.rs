@@ -300,6 +300,97 @@ fn a_copied_binary_carries_the_builtin_model() {
     assert!(String::from_utf8_lossy(&info.stdout).contains("tiny-v64"));
 }
 
+/// `tssr official replay` on the dev fixture and on copies of it that must fail: a recorded output
+/// moved outside its tolerance, an output the replay cannot compute, the recorded draws missing.
+#[test]
+fn the_official_replay_writes_every_output_and_fails_outside_the_tolerances() {
+    let fx = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/official-fixture/dev"));
+    if !fx.is_dir() {
+        eprintln!("SKIPPED: the official fixture is not at {} (../shared is absent)", fx.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let pred = dir.path().join("pred.safetensors");
+    let o = tssr(&["official", "replay", s(fx), "--out", s(&pred)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("75 of 75 compared outputs within"), "{}", stderr(&o));
+    // Same names, shapes and dtypes as the manifest's outputs, less the ones §8 leaves out.
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fx.join("manifest.json")).unwrap()).unwrap();
+    let bytes = std::fs::read(&pred).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut expected = 0;
+    for (name, e) in manifest["tensors"].as_object().unwrap() {
+        let left_out =
+            name.contains("_inter_") || name.contains("_rope_") || name.ends_with("_gap") || name == "samp_h";
+        if e["file"] != "outputs.safetensors" || left_out {
+            assert!(st.tensor(name).is_err(), "{name} should not be written");
+            continue;
+        }
+        expected += 1;
+        let t = st.tensor(name).unwrap_or_else(|_| panic!("{name} missing from the prediction"));
+        let shape: Vec<usize> = serde_json::from_value(e["shape"].clone()).unwrap();
+        assert_eq!(t.shape(), shape, "{name}");
+        let dtype = format!("{:?}", t.dtype()).to_lowercase();
+        let want = e["dtype"].as_str().unwrap().replace("float", "f").replace("uint", "u").replace("int", "i");
+        assert_eq!(dtype, want, "{name}");
+    }
+    assert_eq!(st.len(), expected);
+
+    // A copy of the fixture with `outputs` (None: no outputs file) and `manifest` edited.
+    let copy = |tag: &str, outputs: Option<Vec<u8>>, manifest: &serde_json::Value| -> PathBuf {
+        let d = dir.path().join(tag);
+        std::fs::create_dir(&d).unwrap();
+        std::os::unix::fs::symlink(fx.join("official").canonicalize().unwrap(), d.join("official")).unwrap();
+        std::fs::copy(fx.join("inputs.safetensors"), d.join("inputs.safetensors")).unwrap();
+        std::fs::write(d.join("manifest.json"), manifest.to_string()).unwrap();
+        if let Some(o) = outputs {
+            std::fs::write(d.join("outputs.safetensors"), o).unwrap();
+        }
+        d
+    };
+    let outputs = std::fs::read(fx.join("outputs.safetensors")).unwrap();
+    // One recorded logit moved by 2e-4 (twice the tolerance).
+    let moved = {
+        let st = safetensors::SafeTensors::deserialize(&outputs).unwrap();
+        let mut owned: Vec<(String, safetensors::Dtype, Vec<usize>, Vec<u8>)> = st
+            .tensors()
+            .into_iter()
+            .map(|(n, v)| (n.to_string(), v.dtype(), v.shape().to_vec(), v.data().to_vec()))
+            .collect();
+        let logits = owned.iter_mut().find(|t| t.0 == "seq1_flag0_logits").unwrap();
+        let x = f32::from_le_bytes(logits.3[40..44].try_into().unwrap()) + 2e-4;
+        logits.3[40..44].copy_from_slice(&x.to_le_bytes());
+        let views: Vec<(String, safetensors::tensor::TensorView)> = owned
+            .iter()
+            .map(|(n, d, sh, b)| (n.clone(), safetensors::tensor::TensorView::new(*d, sh.clone(), b).unwrap()))
+            .collect();
+        safetensors::serialize(views, None).unwrap()
+    };
+    let d = copy("moved", Some(moved), &manifest);
+    let o = tssr(&["official", "replay", s(&d), "--out", s(&d.join("p.safetensors"))]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("outside the tolerances: seq1_flag0_logits"), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let row = table.lines().find(|l| l.starts_with("| seq1_flag0_logits |")).unwrap_or_default();
+    assert!(row.contains("≤ 1.0e-4") && row.ends_with("| 0 | 1 | FAIL |"), "{table}");
+    // An output nobody knows how to compute.
+    let mut m = manifest.clone();
+    m["tensors"]["mystery_state"] =
+        serde_json::json!({"file": "outputs.safetensors", "shape": [1], "dtype": "float32"});
+    let d = copy("unknown", Some(outputs.clone()), &m);
+    let o = tssr(&["official", "replay", s(&d), "--out", s(&d.join("p.safetensors"))]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("cannot compute: mystery_state"), "{}", stderr(&o));
+    // No outputs file: the recorded draws kept there cannot be had; nothing is written.
+    let d = copy("bare", None, &manifest);
+    let p = d.join("p.safetensors");
+    let o = tssr(&["official", "replay", s(&d), "--out", s(&p)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("enc_eps is kept in outputs.safetensors, which is absent"), "{}", stderr(&o));
+    assert!(!p.exists());
+}
+
 #[test]
 fn the_released_folder_is_a_checkpoint_and_imports() {
     let folder = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/official-fixture/dev/official"));

@@ -67,35 +67,47 @@ fn forward(f: &Fixture, seq: &str, task: Task) -> (Tensor, Tensor, Tensor) {
     (out.logits, out.confidence.unwrap(), ctx)
 }
 
+/// `tssr official replay` on the dev fixture: every recorded output the replay is asked for
+/// (official-format.md §8: all but `*_inter_*`, `*_rope_*`, `*_gap`, `samp_h`) is computed with the
+/// manifest's name, shape and dtype, and is within §8's tolerances, with the sampler teacher-forced
+/// (§6.2) and free-running from the recorded draws alike.
 #[test]
-fn the_network_reproduces_the_official_logits_and_classifier() {
-    let Some(f) = load(RopeSemantics::Rotation) else { return };
-    for seq in ["seq0", "seq1"] {
-        for (task, flag) in [(Task::Sculptor, 1), (Task::Refiner, 0)] {
-            let (logits, acc, ctx) = forward(&f, seq, task);
-            let key = format!("{seq}_flag{flag}");
-            let dc = max_abs_diff(&ctx, f.get(&format!("{key}_context_full")));
-            let dl = max_abs_diff(&logits, f.get(&format!("{key}_logits")));
-            let da = max_abs_diff(&acc, &f.get(&format!("{key}_acc")).squeeze(2).unwrap());
-            eprintln!("{key}: context {dc:.2e}, logits {dl:.2e}, acc {da:.2e}");
-            assert!(dc <= 2e-5, "{key} context differs by {dc}");
-            assert!(dl <= 1e-4, "{key} logits differ by {dl}");
-            assert!(da <= 2e-5, "{key} acc differs by {da}");
+fn the_replay_reproduces_every_official_output() {
+    use std::collections::BTreeSet;
+    use tssr_model::official::compare::compare;
+    use tssr_model::official::fixture::Store;
+    use tssr_model::official::replay::{is_excluded, replay, Forcing};
+    let Some(dir) = fixture() else { return };
+    let outputs = Store::open(&dir.join("outputs.safetensors")).unwrap();
+    let recorded: BTreeSet<String> = outputs.names().into_iter().filter(|n| !is_excluded(n)).collect();
+    for (forcing, used) in [(None, Forcing::Teacher), (Some(Forcing::Free), Forcing::Free)] {
+        let r = replay(&dir, forcing).unwrap();
+        assert!(r.unknown.is_empty(), "{:?}", r.unknown);
+        assert_eq!(r.forcing, Some(used));
+        let cmp = compare(&r, &outputs);
+        assert_eq!(cmp.iter().map(|c| c.name.clone()).collect::<BTreeSet<_>>(), recorded);
+        for c in &cmp {
+            assert!(c.ok && c.problem.is_none(), "{used:?}: {c:?}");
         }
+        // Near ties are the rare exception: under 0.1 % of the sampler's argmax decisions.
+        let (ties, compared): (usize, usize) = cmp
+            .iter()
+            .filter(|c| c.name.starts_with("samp_full_x_"))
+            .fold((0, 0), |a, c| (a.0 + c.near_ties, a.1 + c.compared));
+        eprintln!(
+            "{used:?}: {} outputs within tolerance; full run {compared} argmax compared, {ties} near ties",
+            cmp.len()
+        );
+        assert!(compared >= 2 * 200 * 180 * 999 / 1000 && ties * 1000 < compared, "{ties} {compared}");
+        let worst =
+            |prefix: &str| cmp.iter().filter(|c| c.name.starts_with(prefix)).map(|c| c.max_abs).fold(0.0, f64::max);
+        eprintln!("max |Δ|: logits {:.1e}, encoder {:.1e}", worst("seq"), worst("enc_"));
     }
-}
-
-#[test]
-fn released_eval_semantics_reproduce_the_eval_cast() {
-    let Some(f) = load(RopeSemantics::ReleasedEval) else { return };
-    let (logits, acc, _) = forward(&f, "seq0", Task::Sculptor);
-    let dl = max_abs_diff(&logits, f.get("seq0_flag1_logits_evalcast"));
-    let da = max_abs_diff(&acc, &f.get("seq0_flag1_acc_evalcast").squeeze(2).unwrap());
-    eprintln!("seq0_flag1 eval-cast: logits {dl:.2e}, acc {da:.2e}");
-    assert!(dl <= 1e-4 && da <= 2e-5, "eval-cast logits {dl}, acc {da}");
-    // And the two semantics really differ (the switch is not a no-op).
-    let rot = f.get("seq0_flag1_logits");
-    assert!(max_abs_diff(&logits, rot) > 1e-2);
+    // The eval-cast semantics are a real switch: its logits are not the module's.
+    let r = replay(&dir, None).unwrap();
+    let (a, b) =
+        (&r.tensors["seq0_flag1_logits"].values.to_f64(), &r.tensors["seq0_flag1_logits_evalcast"].values.to_f64());
+    assert!(a.iter().zip(b.iter()).any(|(x, y)| (x - y).abs() > 1e-2));
 }
 
 #[test]
@@ -120,97 +132,6 @@ fn rope_tables_match_the_official_ones() {
         eprintln!("{name}: cos {dc:.1e}, sin {ds:.1e}");
         assert!(dc < 1e-4 && ds < 1e-4, "{name}: {dc} {ds}");
     }
-}
-
-/// The released sampler, teacher-forced through the recorded 200-step run (official-format.md §6.2):
-/// step k's input is the recorded x_refine[k − 1] re-masked by the recorded draw; the sculptor's
-/// argmax must equal the recorded x_sculpt[k], and the refiner's (fed the recorded x_sculpt[k]) the
-/// recorded x_refine[k], wherever our top1 − top2 logit gap is at least 1e-3; the first three
-/// steps' classifier and re-mask probabilities within 2e-5, and the schedule's numbers exactly.
-#[test]
-fn the_released_sampler_replays_the_official_run() {
-    use tssr_model::tssr::released_sampler::{argmax_softmax, refine_and_classify, remask_scale, time_grid};
-    let Some(f) = load(RopeSemantics::Rotation) else { return };
-    let cfg = f.net.config().clone();
-    let v = cfg.bins as usize;
-    let mask = cfg.bins;
-    let latents = f.get("samp_context").clone();
-    let s = f.get("samp_full_x_refine").dim(1).unwrap();
-    let levels = LevelInputs::new(&cfg, s, None, &Device::Cpu).unwrap();
-    let mut pass = |x: &[u32], t: u32, task: Task, conf: bool| {
-        let tt = Tensor::new(&[t as f32 / 1000.0], &Device::Cpu)?;
-        let ctx = f.net.context_tokens(&latents, &tt, task)?;
-        let o = f.net.forward(&Tensor::from_vec(x.to_vec(), (1, s), &Device::Cpu)?, &levels, &ctx, conf)?;
-        let l: Vec<f32> = o.logits.flatten_all()?.to_vec1()?;
-        let c = match o.confidence {
-            Some(c) => Some(c.flatten_all()?.to_vec1()?),
-            None => None,
-        };
-        Ok((l, c))
-    };
-    let grid = time_grid(200).unwrap();
-    let want_grid: Vec<i64> = f.get("samp_time_idx").to_vec1().unwrap();
-    assert_eq!(grid.iter().map(|&t| t as i64).collect::<Vec<_>>(), want_grid);
-    let scale = remask_scale(200);
-    let want_scale: Vec<f32> = f.get("samp_remask_scale").to_vec1().unwrap();
-    let ds = scale.iter().zip(&want_scale).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-    assert!(ds <= 1.2e-7, "remask scale differs by {ds} (torch's kernel may differ by 1 ulp)");
-
-    let rows = |name: &str| -> Vec<Vec<u32>> { f.ids(name).to_vec2().unwrap() };
-    let (sculpt, refine, remask) = (rows("samp_full_x_sculpt"), rows("samp_full_x_refine"), rows("samp_full_remask"));
-    // Decisions whose gap is below 1e-3 are float noise (the manifest counts 2–5 under 1e-4).
-    let gaps = |l: &[f32]| -> Vec<f32> {
-        l.chunks_exact(v)
-            .map(|r| {
-                let mut s = r.to_vec();
-                s.sort_by(|a, b| b.total_cmp(a));
-                s[0] - s[1]
-            })
-            .collect()
-    };
-    let (mut checked, mut mismatched, mut close) = (0, 0, 0);
-    for k in 0..200 {
-        let x: Vec<u32> = if k == 0 {
-            vec![mask; s]
-        } else {
-            refine[k - 1].iter().zip(&remask[k - 1]).map(|(&z, &r)| if r == 1 { mask } else { z }).collect()
-        };
-        let (ls, _) = pass(&x, grid[k], Task::Sculptor, false).unwrap();
-        let (lr, _) = pass(&sculpt[k], grid[k], Task::Refiner, false).unwrap();
-        for (ours, want, l) in [(argmax_softmax(&ls, v), &sculpt[k], &ls), (argmax_softmax(&lr, v), &refine[k], &lr)] {
-            for ((a, b), g) in ours.iter().zip(want).zip(gaps(l)) {
-                if g >= 1e-3 {
-                    checked += 1;
-                    mismatched += (a != b) as usize;
-                } else {
-                    close += 1;
-                }
-            }
-        }
-        if k < 3 {
-            let step = |n: &str| f.get(&format!("samp_s{k}_{n}")).flatten_all().unwrap();
-            let (z, acc, m) = refine_and_classify(&mut pass, &sculpt[k], grid[k], scale[k], v).unwrap();
-            assert_eq!(z, refine[k]);
-            let da = acc
-                .iter()
-                .zip(step("acc_prob").to_vec1::<f32>().unwrap())
-                .map(|(a, b)| (a - b).abs())
-                .fold(0f32, f32::max);
-            let dm = m
-                .iter()
-                .zip(step("mask_prob").to_vec1::<f32>().unwrap())
-                .map(|(a, b)| (a - b).abs())
-                .fold(0f32, f32::max);
-            eprintln!("step {k}: acc_prob {da:.1e}, mask_prob {dm:.1e}");
-            assert!(da <= 2e-5 && dm <= 2e-5, "step {k}: acc {da}, mask {dm}");
-        }
-    }
-    eprintln!("teacher-forced argmax: {mismatched} of {checked} differ ({close} with gap < 1e-3 not compared)");
-    assert_eq!(mismatched, 0);
-    assert!(checked >= 2 * 200 * s * 99 / 100);
-    // The output is the last x_refine.
-    let last: Vec<u32> = f.ids("samp_full_final").flatten_all().unwrap().to_vec1().unwrap();
-    assert_eq!(last, refine[199]);
 }
 
 /// A writable copy of the fixture's released folder, with `edit(name, tensor) → Some(replacement)`
@@ -338,21 +259,4 @@ fn broken_folders_are_refused_naming_the_problem() {
     assert!(e.contains("meshtron_net/config.json") && e.contains("missing"), "{e}");
     let e = read_err(&dir.path().join("tokenizer/tokenizer_config.json"));
     assert!(e.contains("not a folder"), "{e}");
-}
-
-/// The point encoder inside the loaded model (the released names mapped under `context.`): the
-/// recorded points give the recorded contexts, the posterior mean and the sampled one.
-#[test]
-fn the_model_encodes_the_recorded_points_as_the_official_code() {
-    use tssr_model::nn::michelangelo::Posterior;
-    let Some(f) = load(RopeSemantics::Rotation) else { return };
-    let enc = &f.net.context.encoder;
-    let points = f.get("enc_points");
-    let mean = enc.latents(points, Posterior::Mean).unwrap();
-    let sampled = enc.latents(points, Posterior::Sample(f.get("enc_eps"))).unwrap();
-    let (dm, ds) =
-        (max_abs_diff(&mean, f.get("enc_context_mean")), max_abs_diff(&sampled, f.get("enc_context_sampled")));
-    eprintln!("encoder context: mean {dm:.1e}, sampled {ds:.1e}");
-    assert!(dm <= 2e-5 && ds <= 2e-5, "{dm} {ds}");
-    assert_eq!(enc.posterior_shape(), Some((16, 8)));
 }

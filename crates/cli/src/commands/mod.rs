@@ -8,6 +8,7 @@ pub mod import;
 pub mod info;
 pub mod inspect;
 pub mod metrics;
+pub mod official;
 pub mod render;
 pub mod sample;
 pub mod shapes;

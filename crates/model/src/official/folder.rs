@@ -129,17 +129,35 @@ pub fn read_config(dir: &Path, semantics: RopeSemantics) -> Result<Config> {
 pub fn describe(dir: &Path) -> Result<crate::checkpoint::CheckpointInfo> {
     let config = read_config(dir, RopeSemantics::Rotation)?;
     let (mut tensors, mut parameters, mut bytes) = (0, 0, 0);
+    let mut metadata = BTreeMap::from([("released_folder".to_string(), dir.display().to_string())]);
     for part in [NET, ENCODER] {
+        // The released parameter count of each part, as §2 counts it: real tensors, with the complex
+        // RoPE tables (recomputed, never loaded) said apart.
+        let (mut real, mut complex, mut n) = (0usize, 0usize, 0usize);
         for file in weight_files(&dir.join(part))? {
             let mmap = crate::checkpoint::map(&file)?;
             let (_, meta) =
                 safetensors::SafeTensors::read_metadata(&mmap).map_err(|e| bad(&file, format!("corrupt: {e}")))?;
-            tensors += meta.tensors().len();
-            parameters += meta.tensors().values().map(|t| t.shape.iter().product::<usize>()).sum::<usize>();
+            for t in meta.tensors().values() {
+                let count = t.shape.iter().product::<usize>();
+                if t.dtype == safetensors::Dtype::C64 {
+                    complex += count;
+                } else {
+                    real += count;
+                }
+                n += 1;
+            }
             bytes += mmap.len() as u64;
         }
+        tensors += n;
+        parameters += real + complex;
+        let complex = if complex > 0 {
+            format!(" + {complex} complex RoPE entries (recomputed, not loaded)")
+        } else {
+            String::new()
+        };
+        metadata.insert(format!("{part}_parameters"), format!("{real} real in {n} tensors{complex}"));
     }
-    let metadata = BTreeMap::from([("released_folder".to_string(), dir.display().to_string())]);
     Ok(crate::checkpoint::CheckpointInfo { config, metadata, tensors, parameters, bytes })
 }
 

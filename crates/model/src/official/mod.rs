@@ -2,8 +2,11 @@
 //! safetensors mapped onto tssr's network (the same code under the released [`crate::Wiring`]), and
 //! the released sampler.
 
+pub mod compare;
 pub mod config;
+pub mod fixture;
 pub mod folder;
+pub mod replay;
 
 pub use folder::{is_official_folder, read, Official};
 

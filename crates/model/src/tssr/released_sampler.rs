@@ -58,6 +58,25 @@ pub fn argmax_softmax(logits: &[f32], v: usize) -> Vec<u32> {
         .collect()
 }
 
+/// The top-1 − top-2 logit gap per row of `logits` (`[S, V]` row-major): how far each argmax is from
+/// a tie (the fixtures compare argmax outputs only where this is ≥ 10⁻³, official-format.md §8).
+pub fn top_gap(logits: &[f32], v: usize) -> Vec<f32> {
+    logits
+        .chunks_exact(v)
+        .map(|row| {
+            let (mut a, mut b) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+            for &l in row {
+                if l > a {
+                    (a, b) = (l, a);
+                } else if l > b {
+                    b = l;
+                }
+            }
+            a - b
+        })
+        .collect()
+}
+
 /// The network passes the sampler makes: logits `[S·V]` and, when asked, φ logits `[S]` of tokens
 /// `x` at time index `t` (an integer of the 1000-step grid) for `task`.
 pub type Pass<'a> = dyn FnMut(&[u32], u32, Task, bool) -> Result<(Vec<f32>, Option<Vec<f32>>)> + 'a;
@@ -92,10 +111,17 @@ pub fn refine_and_classify(
 ) -> Result<(Vec<u32>, Vec<f32>, Vec<f32>)> {
     let (lr, _) = pass(x_sculpt, t, Task::Refiner, false)?;
     let x_refine = argmax_softmax(&lr, v);
-    let (_, phi) = pass(&x_refine, t, Task::Refiner, true)?;
-    let acc_prob: Vec<f32> = phi.expect("asked for φ").iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
-    let mask_prob = acc_prob.iter().map(|&p| ((1.0 - p) * scale).clamp(1e-6, 1.0 - 1e-6)).collect();
+    let (acc_prob, mask_prob) = classify(pass, &x_refine, t, scale)?;
     Ok((x_refine, acc_prob, mask_prob))
+}
+
+/// Steps 3–4 on `x_refine`: p = sigmoid(φ(x_refine, t, flag 0)) and m = clamp((1 − p)·s_k, 10⁻⁶, 1 − 10⁻⁶).
+pub fn classify(pass: &mut Pass<'_>, x_refine: &[u32], t: u32, scale: f32) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (_, phi) = pass(x_refine, t, Task::Refiner, true)?;
+    let phi = phi.ok_or_else(|| ModelError::Input("the classifier pass returned no φ".into()))?;
+    let acc_prob: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
+    let mask_prob = acc_prob.iter().map(|&p| ((1.0 - p) * scale).clamp(1e-6, 1.0 - 1e-6)).collect();
+    Ok((acc_prob, mask_prob))
 }
 
 /// The whole released loop on `s` tokens with mask id `mask`: `steps` steps, re-mask draws from
@@ -150,5 +176,10 @@ mod tests {
     #[test]
     fn argmax_takes_the_lowest_index_on_ties() {
         assert_eq!(argmax_softmax(&[1.0, 3.0, 3.0, 0.0, 5.0, 5.0], 3), [1, 1]);
+    }
+
+    #[test]
+    fn the_gap_is_top1_minus_top2() {
+        assert_eq!(top_gap(&[1.0, 3.0, 2.5, 4.0, 0.0, 4.0, 7.0, -1.0, 2.0], 3), [0.5, 0.0, 5.0]);
     }
 }
