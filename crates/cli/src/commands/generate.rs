@@ -50,7 +50,12 @@ pub fn run(a: Args) -> Result<()> {
     // before the sampler has finished.
     let faces = FaceCount::new(a.faces).map_err(|e| anyhow::anyhow!("--faces: {e}"))?;
     let opts = a.sampler.options(a.seed)?;
+    let loading = std::time::Instant::now();
     let model = a.checkpoint.load()?;
+    if loading.elapsed().as_secs_f64() >= 1.0 {
+        // Only a large checkpoint takes long enough to be worth a line (the released 2B one: minutes).
+        eprintln!("model {} loaded in {:.1} s", a.checkpoint.name(), loading.elapsed().as_secs_f64());
+    }
     model.check_faces(faces).map_err(|e| anyhow::anyhow!("--faces: {e}"))?;
     let input = a.input_limits.read_input(&a.input)?;
     let cond = Condition::for_model(&input, a.up.into(), model.config(), a.seed)

@@ -1,5 +1,6 @@
 //! `tssr official …`: tools for the authors' released checkpoint (official-format.md): `replay`
-//! computes a fixture's official outputs and compares them with the recorded ones.
+//! computes a fixture's official outputs and compares them with the recorded ones; `random` writes a
+//! random-weight checkpoint in the released layout (the 2B size by default) for tests and benchmarks.
 
 use std::path::PathBuf;
 
@@ -14,6 +15,30 @@ pub enum Official {
     /// and, where `outputs.safetensors` is there, compare with it (official-format.md §8; exit 1 outside
     /// the tolerances).
     Replay(ReplayArgs),
+    /// Write a random-weight checkpoint in the released layout: the 2B network (with an assumed point
+    /// encoder: the release's encoder config is unknown) or the configs of a given released folder.
+    Random(RandomArgs),
+}
+
+#[derive(clap::Args)]
+pub struct RandomArgs {
+    /// The folder to write (`meshtron_net/`, `point_encoder/`, `tokenizer/`).
+    out: PathBuf,
+    /// Take the three config files from this released folder instead of the 2B ones.
+    #[arg(long)]
+    configs_from: Option<PathBuf>,
+    /// Weights dtype on disk.
+    #[arg(long, value_enum, default_value_t = RandomPrecision::Bf16)]
+    precision: RandomPrecision,
+    /// Seed of the weights.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum RandomPrecision {
+    Bf16,
+    F32,
 }
 
 #[derive(clap::Args)]
@@ -42,7 +67,32 @@ pub enum ForcingArg {
 pub fn run(o: Official) -> Result<()> {
     match o {
         Official::Replay(a) => run_replay(a),
+        Official::Random(a) => run_random(a),
     }
+}
+
+fn run_random(a: RandomArgs) -> Result<()> {
+    use tssr_model::official::random::{write, ReleasedConfigs};
+    let configs = match &a.configs_from {
+        Some(dir) => ReleasedConfigs::from_folder(dir)?,
+        None => ReleasedConfigs::released_2b(),
+    };
+    let dtype = match a.precision {
+        RandomPrecision::Bf16 => candle_core::DType::BF16,
+        RandomPrecision::F32 => candle_core::DType::F32,
+    };
+    let started = std::time::Instant::now();
+    let w = write(&a.out, &configs, dtype, a.seed).with_context(|| format!("cannot write {}", a.out.display()))?;
+    eprintln!(
+        "{}: {} tensors, {} parameters ({dtype:?}) + {} complex RoPE entries, {:.2} GB in {:.1} s",
+        a.out.display(),
+        w.tensors,
+        w.parameters,
+        w.complex,
+        w.bytes as f64 / 1e9,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 fn run_replay(a: ReplayArgs) -> Result<()> {

@@ -15,10 +15,10 @@ use crate::official::config::{read_json, translate, MeshtronConfig, TokenizerCon
 use crate::params::parameter_shapes;
 
 /// The released components (§1.1).
-const NET: &str = "meshtron_net";
-const ENCODER: &str = "point_encoder";
-const TOKENIZER: &str = "tokenizer";
-const WEIGHTS: &str = "diffusion_pytorch_model.safetensors";
+pub(crate) const NET: &str = "meshtron_net";
+pub(crate) const ENCODER: &str = "point_encoder";
+pub(crate) const TOKENIZER: &str = "tokenizer";
+pub(crate) const WEIGHTS: &str = "diffusion_pytorch_model.safetensors";
 
 fn bad(path: &Path, problem: impl Into<String>) -> ModelError {
     ModelError::Checkpoint { path: path.display().to_string(), problem: problem.into() }
@@ -133,7 +133,7 @@ pub fn describe(dir: &Path) -> Result<crate::checkpoint::CheckpointInfo> {
     for part in [NET, ENCODER] {
         // The released parameter count of each part, as §2 counts it: real tensors, with the complex
         // RoPE tables (recomputed, never loaded) said apart.
-        let (mut real, mut complex, mut n) = (0usize, 0usize, 0usize);
+        let (mut real, mut complex, mut n, mut n_complex) = (0usize, 0usize, 0usize, 0usize);
         for file in weight_files(&dir.join(part))? {
             let mmap = crate::checkpoint::map(&file)?;
             let (_, meta) =
@@ -142,19 +142,19 @@ pub fn describe(dir: &Path) -> Result<crate::checkpoint::CheckpointInfo> {
                 let count = t.shape.iter().product::<usize>();
                 if t.dtype == safetensors::Dtype::C64 {
                     complex += count;
+                    n_complex += 1;
                 } else {
                     real += count;
+                    n += 1;
                 }
-                n += 1;
             }
             bytes += mmap.len() as u64;
         }
-        tensors += n;
+        tensors += n + n_complex;
         parameters += real + complex;
-        let complex = if complex > 0 {
-            format!(" + {complex} complex RoPE entries (recomputed, not loaded)")
-        } else {
-            String::new()
+        let complex = match n_complex {
+            0 => String::new(),
+            _ => format!(" + {complex} complex in {n_complex} RoPE tables (recomputed, not loaded)"),
         };
         metadata.insert(format!("{part}_parameters"), format!("{real} real in {n} tensors{complex}"));
     }
@@ -283,7 +283,7 @@ fn tssr_name(part: &str, name: &str) -> Option<String> {
 }
 
 /// The released name of a tssr weight (for error messages).
-fn released_name(ours: &str) -> String {
+pub(crate) fn released_name(ours: &str) -> String {
     if let Some(rest) = ours.strip_prefix("context.point_encoder.") {
         return format!("{ENCODER}/{rest}");
     }

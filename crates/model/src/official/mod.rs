@@ -6,6 +6,7 @@ pub mod compare;
 pub mod config;
 pub mod fixture;
 pub mod folder;
+pub mod random;
 pub mod replay;
 
 pub use folder::{is_official_folder, read, Official};
