@@ -78,6 +78,7 @@ pub fn read(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Off
                 let t = t.to_dtype(DType::F32)?;
                 let t = if rotates(&name) { interleaved_to_half(&t, hd)? } else { t };
                 tensors.insert(ours, t);
+                release_pages(&mmap, view.data());
             }
         }
     }
@@ -93,6 +94,17 @@ pub fn read(dir: &Path, semantics: RopeSemantics, device: &Device) -> Result<Off
         return Err(bad(dir, format!("does not match its config: {}{more}", problems.join("; "))));
     }
     Ok(Official { config, tensors, stored_dtype })
+}
+
+/// Hand the mapped pages of a tensor already copied out back to the OS, so that loading a 2B
+/// checkpoint holds its f32 weights, not those and the file's pages too (13.6 → 9 GB at the peak).
+fn release_pages(mmap: &memmap2::Mmap, data: &[u8]) {
+    let offset = data.as_ptr() as usize - mmap.as_ptr() as usize;
+    // SAFETY: the map is read-only and its file is never written while mapped (checkpoints are
+    // replaced by rename), so a page dropped here and touched again is read back from the file with
+    // the same bytes; nothing holds a reference into it that expects other contents. Failure is
+    // harmless (the pages stay until the map is dropped).
+    let _ = unsafe { mmap.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, data.len()) };
 }
 
 /// The tssr config of the released folder `dir` (its three config files), with RoPE `semantics`.
