@@ -36,6 +36,10 @@ pub struct SamplerArgs {
     /// Algorithm 2): true or false.
     #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
     pub remask_invalid: bool,
+    /// With --remask-invalid, also re-mask the faces that would give an edge a third face, keeping
+    /// the most confident two (hybrid; an addition to Algorithm 2): true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().edge_rule, action = clap::ArgAction::Set)]
+    pub edge_rule: bool,
     /// Commit whole faces the face grammar accepts (hybrid; an addition to Algorithm 2): each face
     /// of the refiner's answer that breaks it becomes the likeliest face that does: true or false.
     #[arg(long, default_value_t = SamplerOptions::default().face_grammar, action = clap::ArgAction::Set)]
@@ -74,6 +78,7 @@ impl SamplerArgs {
             sigma: self.sigma,
             temperature: self.temperature,
             remask_invalid: self.remask_invalid,
+            edge_rule: self.edge_rule,
             face_grammar: self.face_grammar,
             early_stop: self.early_stop,
             top_k: self.top_k,

@@ -55,6 +55,11 @@ pub struct SamplerOptions {
     /// accepted face under the refiner's logits (searched over each token's likeliest bins); a face
     /// with none there is left to `remask_invalid`. An addition to Algorithm 2 (off = exact).
     pub face_grammar: bool,
+    /// Hybrid, with `remask_invalid`: the edge rule between faces. The faces of z are taken in order
+    /// of confidence (mean φ of their tokens, most confident first); a face that would give an edge
+    /// (between exactly equal vertices) a third face is re-masked like an invalid one, so that its
+    /// positions get another draw. An addition to Algorithm 2 (off = the faces as decoded).
+    pub edge_rule: bool,
     /// Hybrid: stop after a step that re-masks nothing (the refiner and φ accept every token), before
     /// T steps. Off = exactly T steps, as Algorithm 2.
     pub early_stop: bool,
@@ -83,6 +88,7 @@ impl Default for SamplerOptions {
             temperature: 1.0,
             remask_invalid: true,
             face_grammar: true,
+            edge_rule: false,
             early_stop: true,
             top_k: 0,
             seed: 0,
@@ -152,6 +158,31 @@ fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
             bad.push(f);
         }
     }
+    bad
+}
+
+/// The faces of `tokens` that would give an edge a third face, taking faces (not in `skip`) in
+/// order of their tokens' mean confidence `p`, most confident first; edges join exactly equal vertices.
+fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize]) -> Vec<usize> {
+    let n = tokens.len() / TOKENS_PER_FACE;
+    let mean = |f: usize| p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].iter().sum::<f32>();
+    let mut order: Vec<usize> = (0..n).filter(|f| !skip.contains(f)).collect();
+    order.sort_by(|&a, &b| mean(b).total_cmp(&mean(a)).then(a.cmp(&b)));
+    let mut count: std::collections::HashMap<([u32; 3], [u32; 3]), u8> = std::collections::HashMap::new();
+    let mut bad = Vec::new();
+    for f in order {
+        let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
+        let v = |k: usize| [t[3 * k], t[3 * k + 1], t[3 * k + 2]];
+        let edges = [(v(0), v(1)), (v(1), v(2)), (v(2), v(0))].map(|(a, b)| if a < b { (a, b) } else { (b, a) });
+        if edges.iter().any(|e| count.get(e).copied().unwrap_or(0) >= 2) {
+            bad.push(f);
+            continue;
+        }
+        for e in edges {
+            *count.entry(e).or_insert(0) += 1;
+        }
+    }
+    bad.sort_unstable();
     bad
 }
 
@@ -289,7 +320,11 @@ pub fn sample_tokens(
                 // `remask_invalid`, the tokens of faces that cannot be decoded count as p = −1).
                 let mut p: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
                 if opts.remask_invalid {
-                    for f in invalid_faces(&z) {
+                    let mut bad = invalid_faces(&z);
+                    if opts.edge_rule {
+                        bad.extend(overfull_edge_faces(&z, &p, &bad));
+                    }
+                    for f in bad {
                         p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].fill(-1.0);
                     }
                 }
@@ -366,8 +401,9 @@ mod tests {
                     steps: 4,
                     sigma,
                     temperature,
-                    remask_invalid: false,
+                    remask_invalid: sigma > 1.0,
                     face_grammar: false,
+                    edge_rule: sigma > 1.0,
                     early_stop: false,
                     top_k: 0,
                     seed: 2,
@@ -424,6 +460,23 @@ mod tests {
 
     /// With the face grammar every output face is one the grammar accepts, even from random
     /// weights (whose argmax faces mostly are not), unless no candidate face was accepted.
+    #[test]
+    fn the_edge_rule_keeps_the_most_confident_two_faces_of_an_edge() {
+        // Three faces on the edge (0,0,0)–(0,0,9), then one elsewhere; face 1 is the least confident.
+        let faces: [[u32; 9]; 4] = [
+            [0, 0, 0, 0, 0, 9, 0, 9, 0],
+            [0, 0, 0, 0, 0, 9, 9, 0, 0],
+            [0, 0, 0, 0, 0, 9, 5, 5, 5],
+            [1, 1, 1, 2, 2, 2, 3, 1, 1],
+        ];
+        let tokens: Vec<u32> = faces.concat();
+        let mut p = vec![0.9f32; 36];
+        p[9..18].fill(0.2);
+        assert_eq!(overfull_edge_faces(&tokens, &p, &[]), [1]);
+        // A face already re-masked for another reason is not counted.
+        assert_eq!(overfull_edge_faces(&tokens, &p, &[0]), Vec::<usize>::new());
+    }
+
     #[test]
     fn the_face_grammar_commits_accepted_faces() {
         let (net, cloud) = setup();
