@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# The README's test command: the Rust tests, then the integrations in the programs users run them in
+# (each script installs what it needs from the registries when absent and says how long it took).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo test --workspace --locked
+# The Blender add-on in real Blender, with the binary `cargo test` built.
+TSSR_BIN=target/debug/tssr scripts/test-blender.sh
