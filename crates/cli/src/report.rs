@@ -1,6 +1,10 @@
 //! An evaluation report directory: per mesh an OBJ and a PNG (input points | output | ground truth),
 //! and for the set `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and
-//! `index.html` (opens from disk; images are the PNGs beside it). Every file is written atomically.
+//! `index.html` (sortable tables and every case in 3D, self-contained: [`html`]; it opens from disk,
+//! the PNGs beside it are its fallback). Every file is written atomically.
+
+mod html;
+mod scene;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -20,6 +24,8 @@ pub struct Report {
     rows: Vec<Row>,
     /// The quantisation ceiling of each case ([`tssr_model::ceiling`]), beside its row.
     ceiling: Vec<Row>,
+    /// The 3D scene of each case, beside its row (for the page).
+    scenes: Vec<scene::Scene>,
     bins: u32,
 }
 
@@ -40,7 +46,14 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 impl Report {
     pub fn new(dir: &Path, renders: bool) -> Result<Report> {
         crate::commands::create_dir(dir)?;
-        Ok(Report { dir: dir.to_path_buf(), renders, rows: Vec::new(), ceiling: Vec::new(), bins: 0 })
+        Ok(Report {
+            dir: dir.to_path_buf(),
+            renders,
+            rows: Vec::new(),
+            ceiling: Vec::new(),
+            scenes: Vec::new(),
+            bins: 0,
+        })
     }
 
     /// Generate and measure every case (case `i` seeded by `i`), writing its files and logging a line.
@@ -76,6 +89,8 @@ impl Report {
             let png = self.dir.join(format!("{}.png", row.name));
             render_sheet(&condition, &generation.unit, generated, reference, 320, &png)?;
         }
+        let reference = condition.frame.mesh_to_unit(&case.mesh)?;
+        self.scenes.push(scene::Scene::new(&condition.cloud, &generation.unit, Some(&reference)));
         self.rows.push(row);
         Ok(self.rows.last().expect("just pushed"))
     }
@@ -90,7 +105,17 @@ impl Report {
         let ceiling_label = format!("ceiling: the GT's own tokens at V = {}", self.bins);
         let md = markdown(title, settings, &[(label, &summary), (&ceiling_label, &ceiling)], &self.rows);
         write(&self.dir.join("report.md"), md.as_bytes())?;
-        write(&self.dir.join("index.html"), html(title, &md, &self.rows, self.renders).as_bytes())?;
+        let page = html::page(&html::Page {
+            title,
+            settings: &settings_sentence(settings, &summary),
+            note: &note(&summary, "clean"),
+            summaries: &[(label, &summary), (&ceiling_label, &ceiling)],
+            rows: &self.rows,
+            ceiling: &self.ceiling,
+            scenes: &self.scenes,
+            pngs: self.renders,
+        });
+        write(&self.dir.join("index.html"), page.as_bytes())?;
         Ok((summary, md))
     }
 }
@@ -129,13 +154,10 @@ fn csv(rows: &[Row]) -> String {
     s
 }
 
-/// The report: settings, one summary line per `(label, summary)` (the model's first), the rows.
-fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Row]) -> String {
-    let s = lines[0].1;
-    let mut md = format!("# {title}\n\n");
-    let _ = writeln!(
-        md,
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold filter {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.\n",
+/// The settings line of the report (the summary `s` gives the number of meshes).
+fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
+    format!(
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold filter {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -147,7 +169,22 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
         o.sampler.weld,
         o.sampler.manifold,
         o.metric_points
-    );
+    )
+}
+
+/// The note under the summary table (`clean`: how the column's name is written).
+fn note(s: &Summary, clean: &str) -> String {
+    format!(
+        "Means; {clean}: no degenerate and no non-manifold faces. Median CD-L1 {:.4}, median NC {:.4}.",
+        s.median.cd_l1, s.median.nc
+    )
+}
+
+/// The report: settings, one summary line per `(label, summary)` (the model's first), the rows.
+fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Row]) -> String {
+    let s = lines[0].1;
+    let mut md = format!("# {title}\n\n");
+    let _ = writeln!(md, "{}\n", settings_sentence(o, s));
     md.push_str("| method | HD ↓ | CD-L1 ↓ | CD-L2 (×10³) ↓ | NC ↑ | F1 ↑ | median F1 | clean | watertight | empty | s / mesh |\n");
     md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (name, s) in lines {
@@ -168,8 +205,7 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
         );
     }
     md.push('\n');
-    md.push_str("Means; `clean`: no degenerate and no non-manifold faces. Median CD-L1 ");
-    let _ = writeln!(md, "{:.4}, median NC {:.4}.\n", s.median.cd_l1, s.median.nc);
+    let _ = writeln!(md, "{}\n", note(s, "`clean`"));
     md.push_str("| mesh | GT faces | asked | out | HD | CD-L1 | CD-L2 | NC | F1 | non-manifold edges | degenerate | watertight |\n");
     md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|\n");
     for r in rows {
@@ -192,35 +228,6 @@ fn markdown(title: &str, o: &EvalOptions, lines: &[(&str, &Summary)], rows: &[Ro
         );
     }
     md
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
-
-/// The page: the Markdown as preformatted text, then one figure per mesh.
-fn html(title: &str, md: &str, rows: &[Row], renders: bool) -> String {
-    let mut h = format!(
-        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>{}</title>\n<style>body{{font-family:sans-serif;margin:2em}}pre{{font-size:12px}}figure{{display:inline-block;margin:.5em}}figcaption{{font-size:12px}}</style></head><body>\n<h1>{}</h1>\n<pre>{}</pre>\n",
-        escape(title),
-        escape(title),
-        escape(md)
-    );
-    if renders {
-        for r in rows {
-            let f1 = fmt_opt(r.metrics.as_ref().map(|m| m.f1), 3);
-            let _ = writeln!(
-                h,
-                "<figure><img src=\"{0}.png\" alt=\"{0}\" width=\"960\"><figcaption>{0}: {1}/{2} faces, F1 {3}</figcaption></figure>",
-                escape(&r.name),
-                r.faces_out,
-                r.faces_asked,
-                f1
-            );
-        }
-    }
-    h.push_str("</body></html>\n");
-    h
 }
 
 /// The sheet of one generation, in the unit frame (z up) where the model's cloud and output live, so

@@ -198,6 +198,10 @@ fn train_resume_generate_and_eval() {
     }
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(rep.join("report.json")).unwrap()).unwrap();
     assert_eq!(v["summary"]["meshes"], 2);
+    // The page: sortable tables, a 3D scene per case (even an empty output has one).
+    let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    assert!(page.contains("<table class=\"sortable\" id=\"mesh-table\""), "no mesh table");
+    assert_eq!(page.matches("<script type=\"application/json\" class=\"scene\">").count(), 2);
 
     // Refused requests: each a clear error, nothing written.
     let garbage = d.join("garbage.safetensors");
