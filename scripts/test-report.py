@@ -260,6 +260,7 @@ def main():
         fail("plain load: viewer %r, console %r" % (a.get("data-viewer"), console_errors(err)[:5]))
     print("ok  plain load: script at %s ms, every view drawn at %s ms (%.1f s with browser start)"
           % (a.get("data-script-ms"), a.get("data-ready-ms"), secs))
+    shutil.rmtree(shot_dir, ignore_errors=True)
     print("PASS")
 
 

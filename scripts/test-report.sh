@@ -6,7 +6,9 @@
 # 1280 px).
 #
 # usage: scripts/test-report.sh [REPORT_DIR]   (an existing report to check instead of a new one)
-# env:   TSSR=path/to/tssr (default: a release build), CHROMIUM=path/to/chromium,
+# env:   TSSR=path/to/tssr (default: a release build; after `cargo test`, target/debug/tssr is a
+#        fresh optimised build: `TSSR=target/debug/tssr scripts/test-report.sh` saves the release
+#        build), CHROMIUM=path/to/chromium,
 #        REPORT_ALLOW_2D=1 (accept the 2D-canvas renderer where Chromium has no WebGL)
 # Installs Debian's chromium (and python3) with apt-get when they are absent.
 set -euo pipefail
@@ -36,6 +38,7 @@ if [ -z "$browser" ]; then
 fi
 command -v python3 >/dev/null 2>&1 || need_apt python3
 
+made=""
 if [ $# -ge 1 ]; then
   report="$1"
 else
@@ -44,9 +47,12 @@ else
     cargo build --release --locked -p tssr-cli
     tssr=target/release/tssr
   fi
-  report="$(mktemp -d)/report"
+  made="$(mktemp -d)"
+  report="$made/report"
   # Three validation shapes, few steps: the page, not the model, is under test.
   "$tssr" eval --data validation:3 --steps 4 --metric-points 2000 --out "$report" >/dev/null
 fi
 echo "test-report: $("$browser" --version 2>/dev/null | head -1)"
 python3 scripts/test-report.py "$browser" "$report"
+# Kept on failure (set -e stops before this) for a look.
+[ -z "$made" ] || rm -rf "$made"
