@@ -6,3 +6,5 @@ cd "$(dirname "$0")/.."
 cargo test --workspace --locked
 # The Blender add-on in real Blender, with the binary `cargo test` built.
 TSSR_BIN=target/debug/tssr scripts/test-blender.sh
+# The report page (sortable tables, every case in 3D) in a real headless Chromium.
+TSSR=target/debug/tssr scripts/test-report.sh
