@@ -1,0 +1,500 @@
+"""tssr: artist-style triangle meshes from point clouds (the TSSR discrete diffusion model).
+
+A mesh or a point cloud in, an N-face low-poly mesh out, on numpy arrays::
+
+    import tssr
+
+    model = tssr.load()                            # the built-in model (in the package)
+    mesh = model.generate("scan.obj", 200, seed=1)  # or (vertices, faces), (P, 6) points, a trimesh
+    mesh.vertices                                  # (V, 3) float32
+    mesh.faces                                     # (F, 3) uint32
+    mesh.save("scan-200.obj")                      # .obj, .ply or .glb
+    mesh.to_trimesh()                              # when trimesh is installed
+
+The same seed gives the same file as ``tssr generate --seed``. The rest of the CLI's mesh tools are
+here too: :func:`read_mesh`, :func:`tokenize`, :func:`detokenize`, :func:`sample_points`,
+:func:`metrics` and :func:`shapes`.
+
+Errors: ``ValueError`` (:class:`InvalidInputError`) for inputs that cannot be used, ``OSError``
+(``FileNotFoundError``, ...) for files, ``TypeError`` for arguments of the wrong kind, and
+:class:`Error` subclasses for the rest, with the CLI's messages.
+"""
+
+from __future__ import annotations
+
+import json
+import operator
+import os
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+# As the CLI (crates/cli/src/main.rs): candle's element-wise ops on the calling thread, not on a
+# spinning pool of their own beside rayon's workers (faster on every measured size). Read once, when
+# the first tensor op runs; set it in the environment before importing tssr to choose otherwise.
+os.environ.setdefault("CANDLE_NUM_THREADS", "1")
+
+from . import _tssr  # noqa: E402
+from ._errors import CheckpointError, DeviceError, Error, GenerationError, InvalidInputError  # noqa: E402
+
+__version__: str = _tssr.__version__
+
+__all__ = [
+    "Mesh",
+    "Model",
+    "load",
+    "read_mesh",
+    "read_points",
+    "tokenize",
+    "detokenize",
+    "sample_points",
+    "metrics",
+    "shapes",
+    "SHAPE_FAMILIES",
+    "BUILTIN_MODEL",
+    "Error",
+    "InvalidInputError",
+    "CheckpointError",
+    "DeviceError",
+    "GenerationError",
+]
+
+#: The shape families :func:`shapes` draws from (all of them when ``families`` is None).
+SHAPE_FAMILIES: Tuple[str, ...] = tuple(_tssr.shape_families())
+
+#: How :attr:`Model.name` names the built-in model.
+BUILTIN_MODEL: str = _tssr.BUILTIN_NAME
+
+PathLike = Union[str, "os.PathLike[str]"]
+#: What :meth:`Model.generate` takes: a path, a ``(vertices, faces)`` pair, a ``(P, 6)`` points
+#: array with normals, or any object with ``.vertices`` and ``.faces`` (a :class:`Mesh`, a
+#: ``trimesh.Trimesh``).
+Source = Union[PathLike, Tuple[Any, Any], np.ndarray, Any]
+#: What the mesh tools take: a path, a ``(vertices, faces)`` pair, or a mesh-like object.
+MeshSource = Union[PathLike, Tuple[Any, Any], Any]
+
+_U32_MAX = 2**32 - 1
+_U64_MAX = 2**64 - 1
+
+
+# --- argument checks -------------------------------------------------------------------------------
+
+
+def _vertices(x: Any, name: str = "vertices") -> np.ndarray:
+    """``x`` as a C-contiguous (V, 3) float32 array, or ValueError."""
+    a = np.asarray(x)
+    if a.size == 0 and a.ndim == 1:
+        a = a.reshape(0, 3)
+    if a.dtype.kind not in "fiu":
+        raise InvalidInputError(f"{name} must be an array of numbers, got dtype {a.dtype}")
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InvalidInputError(f"{name} must have shape (V, 3), got {a.shape}")
+    with np.errstate(over="ignore"):  # beyond float32: inf, refused as non-finite below
+        return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _faces(x: Any, name: str = "faces") -> np.ndarray:
+    """``x`` as a C-contiguous (F, 3) uint32 array of vertex indices, or ValueError."""
+    a = np.asarray(x)
+    if a.size == 0 and a.ndim == 1:
+        a = a.reshape(0, 3).astype(np.uint32)
+    if a.dtype.kind not in "iu":
+        raise InvalidInputError(f"{name} must be an array of integers (vertex indices), got dtype {a.dtype}")
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InvalidInputError(f"{name} must have shape (F, 3) (triangles), got {a.shape}")
+    if a.size:
+        lo, hi = int(a.min()), int(a.max())
+        if lo < 0:
+            raise InvalidInputError(f"{name} refer to vertex {lo}; indices must be ≥ 0")
+        if hi > _U32_MAX:
+            raise InvalidInputError(f"{name} refer to vertex {hi}; indices must be < 2**32")
+    return np.ascontiguousarray(a, dtype=np.uint32)
+
+
+def _int(value: Any, name: str, lo: int = 0, hi: Optional[int] = None) -> int:
+    """An integer argument (not a bool) in ``lo..=hi``: TypeError for another kind, ValueError outside."""
+    if isinstance(value, bool):
+        raise TypeError(f"{name} must be an integer, got a bool")
+    try:
+        v = operator.index(value)
+    except TypeError:
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}") from None
+    if v < lo or (hi is not None and v > hi):
+        bound = f"{lo}..={hi}" if hi is not None else f"≥ {lo}"
+        raise InvalidInputError(f"{name}: {v} is not in {bound}")
+    return v
+
+
+def _opt_int(value: Any, name: str, lo: int = 0, hi: Optional[int] = None) -> Optional[int]:
+    return None if value is None else _int(value, name, lo, hi)
+
+
+def _float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}")
+    return float(value)
+
+
+def _opt_float(value: Any, name: str) -> Optional[float]:
+    return None if value is None else _float(value, name)
+
+
+def _opt_bool(value: Any, name: str) -> Optional[bool]:
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return None if value is None else bool(value)
+    raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
+
+
+def _path(p: Any, name: str = "path") -> str:
+    try:
+        return os.fsdecode(os.fspath(p))
+    except TypeError:
+        raise TypeError(f"{name} must be a path (str or os.PathLike), got {type(p).__name__}") from None
+
+
+def _is_path(x: Any) -> bool:
+    return isinstance(x, (str, bytes, os.PathLike))
+
+
+def _is_mesh_like(x: Any) -> bool:
+    return hasattr(x, "vertices") and hasattr(x, "faces")
+
+
+def _is_pair(x: Any) -> bool:
+    # (faces may be an empty list: the mesh is then refused as empty, not as an unknown source)
+    return isinstance(x, (tuple, list)) and len(x) == 2 and np.ndim(x[0]) == 2
+
+
+def _describe(x: Any) -> str:
+    t = type(x)
+    return t.__name__ if t.__module__ == "builtins" else f"{t.__module__}.{t.__qualname__}"
+
+
+def _mesh_arrays(source: MeshSource, what: str = "mesh") -> Tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` of a path (read and validated as the CLI reads inputs), a
+    ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``."""
+    src: Any = source  # dispatched on at run time
+    if _is_path(src):
+        m = read_mesh(src)
+        return m.vertices, m.faces
+    if _is_mesh_like(src):
+        return _vertices(src.vertices), _faces(src.faces)
+    if _is_pair(src):
+        return _vertices(src[0]), _faces(src[1])
+    raise TypeError(
+        f"{what} must be a path, a (vertices, faces) pair or a mesh with .vertices and .faces, got {_describe(source)}"
+    )
+
+
+# --- meshes ----------------------------------------------------------------------------------------
+
+
+class Mesh:
+    """A triangle mesh as numpy arrays.
+
+    Attributes:
+        vertices: ``(V, 3) float32`` positions.
+        faces: ``(F, 3) uint32`` vertex indices of the triangles.
+        metadata: what made the mesh; for :meth:`Model.generate`: ``faces_asked``,
+            ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``seconds``, ``seed`` and
+            ``tokens`` (``(N, 9) uint32``, the sampler's output).
+
+    The constructor converts any array-likes of the right shape (e.g. trimesh's float64 / int64
+    arrays) and raises ``ValueError`` for others; coordinates and indices are checked where the mesh
+    is used (:meth:`save`, :meth:`Model.generate`, ...).
+    """
+
+    __slots__ = ("vertices", "faces", "metadata")
+
+    def __init__(self, vertices: Any, faces: Any, metadata: Optional[Dict[str, Any]] = None) -> None:
+        self.vertices: np.ndarray = _vertices(vertices)
+        self.faces: np.ndarray = _faces(faces)
+        self.metadata: Dict[str, Any] = dict(metadata or {})
+
+    def __repr__(self) -> str:
+        return f"<tssr.Mesh: {len(self.vertices)} vertices, {len(self.faces)} faces>"
+
+    def save(self, path: PathLike) -> None:
+        """Write the mesh to ``path`` (.obj, .ply or .glb, from the extension), atomically: the same
+        bytes as the CLI writes for the same mesh."""
+        _tssr.write_mesh(_path(path), _vertices(self.vertices), _faces(self.faces))
+
+    def to_trimesh(self) -> Any:
+        """The mesh as a ``trimesh.Trimesh`` (vertices and faces as they are: ``process=False``).
+        Needs trimesh (``pip install trimesh``)."""
+        try:
+            import trimesh
+        except ImportError as e:
+            raise ImportError("Mesh.to_trimesh needs trimesh: pip install trimesh") from e
+        return trimesh.Trimesh(vertices=self.vertices, faces=self.faces, process=False)
+
+
+def read_mesh(path: PathLike, *, max_faces: int = _tssr.DEFAULT_MAX_FACES) -> Mesh:
+    """Read a mesh file (obj, ply, stl, off, gltf, glb; polygons are triangulated), checked as the
+    CLI checks its inputs: not empty, some area, at most ``max_faces`` faces.
+
+    Raises:
+        FileNotFoundError, OSError: the file cannot be read.
+        InvalidInputError: its content is not a usable mesh (a ``ValueError``).
+    """
+    v, f = _tssr.read_mesh(_path(path), _int(max_faces, "max_faces"))
+    return Mesh(v, f)
+
+
+def read_points(path: PathLike) -> np.ndarray:
+    """Read a point cloud file (.ply without faces, .xyz, .txt) as a ``(P, 6) float32`` array of
+    ``x y z nx ny nz`` (zero normals where the file has none)."""
+    return _tssr.read_points(_path(path))
+
+
+# --- the model -------------------------------------------------------------------------------------
+
+
+class Model:
+    """A model loaded by :func:`load`. Thread-safe: several threads may call :meth:`generate` at once
+    (each releases the GIL while it runs)."""
+
+    __slots__ = ("_inner", "_config")
+
+    def __init__(self, inner: _tssr.Model) -> None:
+        self._inner = inner
+        self._config: Optional[Dict[str, Any]] = None
+
+    @property
+    def name(self) -> str:
+        """The checkpoint's path, or :data:`BUILTIN_MODEL`."""
+        return self._inner.name
+
+    @property
+    def device(self) -> str:
+        """The device it runs on, and why (e.g. ``"cpu (this build has no CUDA)"``)."""
+        return self._inner.device
+
+    @property
+    def max_faces(self) -> int:
+        """The most faces it generates."""
+        return self._inner.max_faces
+
+    @property
+    def trained_steps(self) -> Optional[int]:
+        """The training step its checkpoint was saved at, when it says."""
+        return self._inner.trained_steps
+
+    @property
+    def config(self) -> Dict[str, Any]:
+        """The network's config (as the checkpoint stores it)."""
+        if self._config is None:
+            self._config = json.loads(self._inner.config_json())
+        return self._config
+
+    def __repr__(self) -> str:
+        return f"<tssr.Model {self.name!r} on {self.device}>"
+
+    def generate(
+        self,
+        source: Source,
+        faces: int,
+        *,
+        steps: Optional[int] = None,
+        seed: int = 0,
+        temperature: Optional[float] = None,
+        sigma: Optional[float] = None,
+        method: str = "hybrid",
+        up: str = "y",
+        weld: Optional[int] = None,
+        manifold: Optional[bool] = None,
+        remask_invalid: Optional[bool] = None,
+        face_grammar: Optional[bool] = None,
+        early_stop: Optional[bool] = None,
+        top_k: int = 0,
+        max_input_faces: int = _tssr.DEFAULT_MAX_FACES,
+        progress: Optional[Callable[[int, int], Any]] = None,
+    ) -> Mesh:
+        """Generate a ``faces``-face mesh for ``source``, in the source's frame (``tssr generate``).
+
+        Args:
+            source: a path (a mesh, or a point cloud with normals: .ply without faces, .xyz, .txt),
+                a ``(vertices, faces)`` pair, a ``(P, 6)`` array of points with normals
+                (``x y z nx ny nz``), or an object with ``.vertices`` and ``.faces`` (a :class:`Mesh`,
+                a ``trimesh.Trimesh``).
+            faces: N, the faces to generate (1 to :attr:`max_faces`). Welding may merge a few away
+                (``metadata["faces_generated"]`` is N, ``len(mesh.faces)`` what is left).
+            steps: T, denoising steps (default 5; 200 with ``method="released"``).
+            seed: seeds the point sampling and the sampler: the same seed, the same mesh (and the
+                same file as ``tssr generate --seed``).
+            temperature: τ; 0 is greedy, above 0 samples from softmax(logits/τ) (default 1).
+            sigma: σ; re-mask the refiner's tokens whose confidence is below it (default 0.5).
+            method: ``"hybrid"`` (Algorithm 2), ``"mask-only"`` (the sculptor alone) or
+                ``"released"`` (the authors' released sampler).
+            up: the source's up axis, ``"y"`` or ``"z"`` (the output keeps it).
+            weld: merge vertices within this many bins after decoding, 0 to 8 (default 1).
+            manifold: keep at most two faces per edge after decoding (default False).
+            remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
+                (default True each; see ``tssr generate --help``).
+            top_k: the AR baseline only: sample among the k likeliest tokens (0: all).
+            max_input_faces: refuse input meshes with more faces.
+            progress: called as ``progress(step, steps)`` after each sampler step (step from 1);
+                an exception it raises stops the run and propagates.
+
+        Returns:
+            The mesh, with what made it in :attr:`Mesh.metadata`.
+
+        Raises:
+            ValueError: (:class:`InvalidInputError`) wrong shapes or dtypes, NaN coordinates, a face
+                count out of range, bad options, an input file whose content cannot be used.
+            FileNotFoundError, OSError: a path that cannot be read.
+            KeyboardInterrupt: Ctrl-C, checked between sampler steps.
+            GenerationError: every generated face collapsed when decoded, or the network failed.
+
+        The GIL is released while the model runs.
+        """
+        if progress is not None and not callable(progress):
+            raise TypeError(f"progress must be callable, got {_describe(progress)}")
+        if not isinstance(method, str) or not isinstance(up, str):
+            raise TypeError("method and up must be strings")
+        n = _int(faces, "faces", lo=0)
+        if n == 0:
+            raise InvalidInputError("faces: the face count must be at least 1")
+        given: Dict[str, Any] = {}
+        src: Any = source  # dispatched on at run time
+        if _is_path(src):
+            given["path"] = _path(src, "source")
+        elif _is_mesh_like(src):
+            given["vertices"], given["faces_of"] = _vertices(src.vertices), _faces(src.faces)
+        elif _is_pair(src):
+            given["vertices"], given["faces_of"] = _vertices(src[0]), _faces(src[1])
+        elif isinstance(src, np.ndarray):
+            a = src
+            if a.dtype.kind not in "fiu":
+                raise InvalidInputError(f"points must be an array of numbers, got dtype {a.dtype}")
+            if a.ndim != 2 or a.shape[1] not in (3, 6):
+                raise InvalidInputError(f"points must have shape (P, 6) (x y z nx ny nz), got {a.shape}")
+            with np.errstate(over="ignore"):
+                given["points"] = np.ascontiguousarray(a, dtype=np.float32)
+        else:
+            raise TypeError(
+                "source must be a path, a (vertices, faces) pair, a (P, 6) points array or a mesh with "
+                f".vertices and .faces, got {_describe(source)}"
+            )
+        (v, f), tokens, info = self._inner.generate(
+            n,
+            up=up,
+            steps=_opt_int(steps, "steps", 1, 10_000),
+            sigma=_opt_float(sigma, "sigma"),
+            temperature=_opt_float(temperature, "temperature"),
+            method=method,
+            remask_invalid=_opt_bool(remask_invalid, "remask_invalid"),
+            face_grammar=_opt_bool(face_grammar, "face_grammar"),
+            early_stop=_opt_bool(early_stop, "early_stop"),
+            top_k=_int(top_k, "top_k"),
+            weld=_opt_int(weld, "weld", 0, 8),
+            manifold=_opt_bool(manifold, "manifold"),
+            seed=_int(seed, "seed", 0, _U64_MAX),
+            max_input_faces=_int(max_input_faces, "max_input_faces"),
+            progress=progress,
+            **given,
+        )
+        info["tokens"] = tokens
+        return Mesh(v, f, info)
+
+
+def load(checkpoint: Optional[PathLike] = None, device: str = "auto") -> Model:
+    """Load a model for :meth:`Model.generate`.
+
+    Args:
+        checkpoint: a tssr checkpoint (inference or training ``.safetensors``) or the authors'
+            released checkpoint folder; None (the default) is the built-in model, which ships inside
+            the package.
+        device: ``"auto"`` (CUDA when this build has it and a device answers, else the CPU),
+            ``"cpu"``, ``"cuda"`` or ``"cuda:N"``.
+
+    Raises:
+        FileNotFoundError: no such checkpoint.
+        CheckpointError: the file is not a checkpoint tssr can load.
+        DeviceError: the device is not available.
+        ValueError: an unknown device name.
+    """
+    if not isinstance(device, str):
+        raise TypeError(f"device must be a string, got {_describe(device)}")
+    return Model(_tssr.load(None if checkpoint is None else _path(checkpoint, "checkpoint"), device))
+
+
+# --- the mesh tools --------------------------------------------------------------------------------
+
+
+def tokenize(vertices: Any, faces: Any, bins: int, *, up: str = "y", normalize: bool = True) -> np.ndarray:
+    """Mesh → Meshtron tokens (``tssr tokenize``): normalise (unless ``normalize=False``), quantise to
+    ``bins`` bins per axis, clean, sort. Returns ``(F', 9) uint32``, one face per row (F' ≤ F:
+    degenerate and repeated faces are dropped)."""
+    return _tssr.tokenize(_vertices(vertices), _faces(faces), _int(bins, "bins", 0, _U32_MAX), up, bool(normalize))
+
+
+def detokenize(tokens: Any, bins: int, *, weld: int = 0) -> Mesh:
+    """Tokens (``(F, 9)`` or flat ``(9F,)`` integers) → the mesh in the normalised frame, z up
+    (``tssr detokenize``): faces with a non-coordinate id are dropped; ``weld`` merges vertices within
+    that many bins first."""
+    a = np.asarray(tokens)
+    if a.size == 0:
+        a = a.reshape(0).astype(np.uint32)
+    if a.dtype.kind not in "iu":
+        raise InvalidInputError(f"tokens must be an array of integers, got dtype {a.dtype}")
+    if not (a.ndim == 1 or (a.ndim == 2 and a.shape[1] == 9)):
+        raise InvalidInputError(f"tokens must have shape (F, 9) or (9F,), got {a.shape}")
+    if a.size and (int(a.min()) < 0 or int(a.max()) > _U32_MAX):
+        raise InvalidInputError("tokens must be in 0..2**32")
+    flat = np.ascontiguousarray(a.reshape(-1), dtype=np.uint32)
+    v, f = _tssr.detokenize(flat, _int(bins, "bins", 0, _U32_MAX), _int(weld, "weld", 0, _U32_MAX))
+    return Mesh(v, f)
+
+
+def sample_points(
+    mesh: MeshSource, points: int, *, seed: int = 0, fps: bool = False, oversample: int = 4
+) -> np.ndarray:
+    """Area-uniform surface samples with face normals (``tssr sample``): a ``(points, 6) float32``
+    array of ``x y z nx ny nz``. With ``fps``, farthest-point samples of ``oversample`` × as many."""
+    v, f = _mesh_arrays(mesh)
+    return _tssr.sample_points(
+        v, f, _int(points, "points"), _int(seed, "seed", 0, _U64_MAX), bool(fps), _int(oversample, "oversample")
+    )
+
+
+def metrics(
+    pred: MeshSource, gt: MeshSource, *, points: int = 10_000, tau: float = 0.02, seed: int = 0
+) -> Dict[str, float]:
+    """Surface metrics of ``pred`` against the ground truth ``gt`` (``tssr metrics``), in the frame
+    where gt's bounding box is centred with longest side 2: ``hd`` (Hausdorff), ``cd_l1``, ``cd_l2``
+    (×10³), ``nc`` (normal consistency) and ``f1`` (F1 at ``tau``), over ``points`` samples each."""
+    pv, pf = _mesh_arrays(pred, "pred")
+    gv, gf = _mesh_arrays(gt, "gt")
+    return _tssr.metrics(pv, pf, gv, gf, _int(points, "points"), _float(tau, "tau"), _int(seed, "seed", 0, _U64_MAX))
+
+
+def shapes(
+    count: int,
+    *,
+    seed: int = 0,
+    families: Optional[Sequence[str]] = None,
+    min_faces: int = 12,
+    max_faces: int = 800,
+    yaw: str = "free",
+    up: str = "y",
+    out: Optional[PathLike] = None,
+) -> List[Mesh]:
+    """Seeded procedural low-poly shapes (``tssr shapes``): ``count`` meshes of ``min_faces`` to
+    ``max_faces`` faces from ``families`` (all of :data:`SHAPE_FAMILIES` when None), turned about the
+    up axis by ``yaw`` (``"none"``, ``"quarter"`` or ``"free"``), ``up`` ``"y"`` or ``"z"``. Each
+    mesh's metadata has ``family``, ``seed`` and ``params``. With ``out``, also writes the OBJ files
+    and ``manifest.json`` there, the same files as ``tssr shapes --out``."""
+    if isinstance(families, str):
+        families = [f for f in families.split(",") if f]
+    made = _tssr.shapes(
+        _int(count, "count"),
+        _int(seed, "seed", 0, _U64_MAX),
+        list(families or []),
+        _int(min_faces, "min_faces"),
+        _int(max_faces, "max_faces"),
+        yaw,
+        up,
+        None if out is None else _path(out, "out"),
+    )
+    return [Mesh(v, f, {"family": fam, "seed": s, "params": json.loads(p)}) for v, f, fam, s, p in made]

@@ -1,0 +1,97 @@
+"""Type stub of the native module ``tssr._tssr`` (crates/python/src). Use the package ``tssr``:
+it checks arguments and wraps these functions; they take C-contiguous float32 / uint32 arrays."""
+
+from typing import Callable, Dict, List, Optional, Tuple, final
+
+import numpy as np
+import numpy.typing as npt
+
+# Defaults written `...` are Rust-side (the same values as the package's wrappers show).
+
+__all__ = [
+    "__version__",
+    "DEFAULT_MAX_FACES",
+    "BUILTIN_NAME",
+    "Model",
+    "load",
+    "read_mesh",
+    "read_points",
+    "write_mesh",
+    "tokenize",
+    "detokenize",
+    "sample_points",
+    "metrics",
+    "shapes",
+    "shape_families",
+]
+__version__: str
+DEFAULT_MAX_FACES: int
+BUILTIN_NAME: str
+
+_F32 = npt.NDArray[np.float32]
+_U32 = npt.NDArray[np.uint32]
+
+@final
+class Model:
+    @property
+    def name(self) -> str: ...
+    @property
+    def device(self) -> str: ...
+    @property
+    def max_faces(self) -> int: ...
+    @property
+    def trained_steps(self) -> Optional[int]: ...
+    def config_json(self) -> str: ...
+    def generate(
+        self,
+        faces: int,
+        *,
+        path: Optional[str] = None,
+        vertices: Optional[_F32] = None,
+        faces_of: Optional[_U32] = None,
+        points: Optional[_F32] = None,
+        up: str = ...,
+        steps: Optional[int] = None,
+        sigma: Optional[float] = None,
+        temperature: Optional[float] = None,
+        method: str = ...,
+        remask_invalid: Optional[bool] = None,
+        face_grammar: Optional[bool] = None,
+        early_stop: Optional[bool] = None,
+        top_k: int = 0,
+        weld: Optional[int] = None,
+        manifold: Optional[bool] = None,
+        seed: int = 0,
+        max_input_faces: int = ...,
+        progress: Optional[Callable[[int, int], object]] = None,
+    ) -> Tuple[Tuple[_F32, _U32], _U32, Dict[str, object]]: ...
+
+def load(checkpoint: Optional[str] = None, device: str = ...) -> Model: ...
+def read_mesh(path: str, max_faces: int = ...) -> Tuple[_F32, _U32]: ...
+def read_points(path: str) -> _F32: ...
+def write_mesh(path: str, vertices: _F32, faces: _U32) -> None: ...
+def tokenize(vertices: _F32, faces: _U32, bins: int, up: str = ..., normalize: bool = True) -> _U32: ...
+def detokenize(tokens: _U32, bins: int, weld: int = 0) -> Tuple[_F32, _U32]: ...
+def sample_points(
+    vertices: _F32, faces: _U32, points: int, seed: int = 0, fps: bool = False, oversample: int = 4
+) -> _F32: ...
+def metrics(
+    pred_vertices: _F32,
+    pred_faces: _U32,
+    gt_vertices: _F32,
+    gt_faces: _U32,
+    points: int = 10000,
+    tau: float = 0.02,
+    seed: int = 0,
+) -> Dict[str, float]: ...
+def shapes(
+    count: int,
+    seed: int = 0,
+    families: List[str] = ...,
+    min_faces: int = 12,
+    max_faces: int = 800,
+    yaw: str = ...,
+    up: str = ...,
+    out: Optional[str] = None,
+) -> List[Tuple[_F32, _U32, str, int, str]]: ...
+def shape_families() -> List[str]: ...
