@@ -13,16 +13,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 start=$SECONDS
 venv=${TSSR_PY_VENV:-.venv-python}
+case $venv in /*) ;; *) venv="$PWD/$venv" ;; esac
 python=${PYTHON:-python3}
 
 step() { printf '== %s (%d s)\n' "$*" $((SECONDS - start)); }
 
+export PATH="$venv/bin:$PATH" # the build backend runs `maturin` from PATH
 step "venv $venv"
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "maturin>=1.7,<2" numpy pytest trimesh mypy
 
-step "the CLI the tests compare with: cargo build --release -p tssr-cli"
-cargo build --release --locked -p tssr-cli
+step "the CLI the tests compare with: cargo build --release -p tssr-cli -p tssr-python"
+# With tssr-python in the same build, the dependencies get the features the package's build (by
+# maturin, next) resolves, so it reuses them instead of building candle & co. a second time.
+cargo build --release --locked -p tssr-cli -p tssr-python
 
 step "pip install ./crates/python (maturin, release, abi3)"
 # Build isolation off: the venv already has the build backend (maturin), so no second download.
