@@ -201,7 +201,10 @@ def test_threads_generate_at_once_with_the_same_results(model, barrel, tmp_path)
 
 CHILD = textwrap.dedent(
     """
-    import sys, time, tssr
+    import signal, sys, time, tssr
+    # As an interactive Python has it: a job started in the background by a script inherits SIGINT
+    # ignored, and Python then installs no KeyboardInterrupt handler.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     model = tssr.load()
     def progress(step, steps):
         if step == 1:
