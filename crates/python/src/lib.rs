@@ -239,6 +239,13 @@ fn read_points<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArr
     Ok(points_array(py, &cloud))
 }
 
+/// A test hook: panics inside [`no_panic`], as a bug would, to show that Python gets a
+/// `tssr.GenerationError` and not pyo3's `PanicException` (a `BaseException`).
+#[pyfunction]
+fn _panic_for_tests(message: String) -> PyResult<()> {
+    no_panic("_panic_for_tests", || panic!("{message}"))
+}
+
 /// The native module.
 #[pymodule]
 fn _tssr(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -256,5 +263,6 @@ fn _tssr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics, m)?)?;
     m.add_function(wrap_pyfunction!(shapes, m)?)?;
     m.add_function(wrap_pyfunction!(shape_families, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
 }

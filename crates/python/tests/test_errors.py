@@ -274,3 +274,21 @@ def test_no_input_panics():
                 call()
             except ok:
                 pass
+
+
+def test_a_generation_that_collapses_is_a_generation_error_as_in_the_cli(model, cli_error, barrel, tmp_path):
+    # One face drawn at a high temperature without the face grammar, welded within 8 bins: at seed 0
+    # its corners merge (the CLI refuses the same run).
+    opts = dict(steps=1, temperature=50.0, face_grammar=False, remask_invalid=False, weld=8)
+    flags = ["--steps", 1, "--temperature", 50, "--face-grammar", "false", "--remask-invalid", "false", "--weld", 8]
+    want = cli_error("generate", "--input", barrel, "--faces", 1, "--seed", 0, "--out", tmp_path / "o.obj", *flags)
+    with pytest.raises(tssr.GenerationError) as e:
+        model.generate(barrel, 1, seed=0, **opts)
+    prefix = "all 1 generated faces collapsed when decoded (welding 8 bins)"
+    assert want.startswith(prefix) and str(e.value) == prefix + "; try weld=0 or more steps"
+    assert not (tmp_path / "o.obj").exists()
+
+
+def test_a_rust_panic_arrives_as_a_tssr_error():
+    with pytest.raises(tssr.GenerationError, match=r"internal error in _panic_for_tests \(a bug in tssr.*\): boom"):
+        tssr._tssr._panic_for_tests("boom")

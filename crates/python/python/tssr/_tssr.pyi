@@ -23,6 +23,7 @@ __all__ = [
     "metrics",
     "shapes",
     "shape_families",
+    "_panic_for_tests",
 ]
 __version__: str
 DEFAULT_MAX_FACES: int
@@ -95,3 +96,4 @@ def shapes(
     out: Optional[str] = None,
 ) -> List[Tuple[_F32, _U32, str, int, str]]: ...
 def shape_families() -> List[str]: ...
+def _panic_for_tests(message: str) -> None: ...
