@@ -4,6 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo test --workspace --locked
+# The Python package: a venv, pip install ./crates/python (a release build), pytest.
+scripts/test-python.sh
 # The Blender add-on in real Blender, with the binary `cargo test` built.
 TSSR_BIN=target/debug/tssr scripts/test-blender.sh
 # The report page (sortable tables, every case in 3D) in a real headless Chromium.
