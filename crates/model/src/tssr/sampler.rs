@@ -88,6 +88,7 @@ impl Default for SamplerOptions {
             temperature: 1.0,
             remask_invalid: true,
             face_grammar: true,
+            // No gain on 64 validation shapes (median F1 0.268 → 0.278, mean 0.305 → 0.301, docs/results.md).
             edge_rule: false,
             early_stop: true,
             top_k: 0,
