@@ -534,16 +534,10 @@ mod fixture {
             .collect();
         assert!(bad.is_empty(), "{name}: elements differ, first (index, (got, want)): {bad:?}");
     }
+    /// The same check on f32 (widening to f64 is exact and keeps −0 and NaN apart from the rest).
     fn assert_f32_exact(name: &str, got: &[f32], want: &[f32]) {
-        assert_eq!(got.len(), want.len(), "{name}: length");
-        let bad: Vec<_> = got
-            .iter()
-            .zip(want)
-            .enumerate()
-            .filter(|(_, (g, w))| g.to_bits() != w.to_bits() && !(g.is_nan() && w.is_nan()))
-            .take(5)
-            .collect();
-        assert!(bad.is_empty(), "{name}: elements differ, first (index, (got, want)): {bad:?}");
+        let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+        assert_f64_exact(name, &widen(got), &widen(want));
     }
 
     /// Check every recorded stage of `group` (tokenizing input `input` with R = `bins`), returning the
