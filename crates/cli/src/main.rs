@@ -46,6 +46,8 @@ enum Command {
     Train(Box<commands::train::Args>),
     /// Generate an N-face mesh for a mesh or point cloud (method.md §5, Algorithm 2).
     Generate(Box<commands::generate::Args>),
+    /// Regenerate a region of a mesh (a box or a face list), the rest kept face for face.
+    Inpaint(Box<commands::inpaint::Args>),
     /// Evaluate a model on held-out shapes or meshes (method.md §6): CSV, JSON, Markdown, HTML.
     Eval(Box<commands::eval::Args>),
     /// A training checkpoint → a weights-only inference checkpoint.
@@ -105,6 +107,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Train(a) => commands::train::run(*a),
         Command::Generate(a) => commands::generate::run(*a),
+        Command::Inpaint(a) => commands::inpaint::run(*a),
         Command::Eval(a) => commands::eval::run(*a),
         Command::Export(a) => commands::export::run(a),
         Command::Import(a) => commands::import::run(a),

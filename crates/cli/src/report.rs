@@ -3,6 +3,7 @@
 //! `index.html` (sortable tables and every case in 3D, self-contained: [`html`]; it opens from disk,
 //! the PNGs beside it are its fallback). Every file is written atomically.
 
+pub mod edit;
 mod html;
 mod scene;
 
@@ -250,7 +251,12 @@ pub fn render_sheet(
         unit = cond.frame.mesh_to_unit(mesh)?;
         panels.push(Panel { item: Item::Mesh(&unit), caption });
     }
+    save_panels(&panels, size, png)
+}
+
+/// Write `panels` side by side as a PNG: two views each, wireframe on, `size` pixels a view.
+pub fn save_panels(panels: &[Panel<'_>], size: u32, png: &Path) -> Result<()> {
     let opts = RenderOptions { width: size, height: size, wireframe: true, views: 2, ..Default::default() };
-    render_panels(&panels, &opts).save_png(png).with_context(|| format!("{}: cannot write", png.display()))?;
+    render_panels(panels, &opts).save_png(png).with_context(|| format!("{}: cannot write", png.display()))?;
     Ok(())
 }

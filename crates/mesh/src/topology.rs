@@ -35,14 +35,21 @@ impl TopologyReport {
 /// one of its edges already has two faces or it repeats an earlier face's vertex set (unused
 /// vertices dropped too). Returns the mesh and how many faces were dropped.
 pub fn keep_manifold_edges(mesh: &Mesh) -> (Mesh, usize) {
+    keep_manifold_edges_after(mesh, 0)
+}
+
+/// [`keep_manifold_edges`] for the faces after the first `fixed`, which are all kept (an edit's kept
+/// faces, whatever their own topology) and count on their edges first.
+pub fn keep_manifold_edges_after(mesh: &Mesh, fixed: usize) -> (Mesh, usize) {
     let mut edges: HashMap<(u32, u32), u8> = HashMap::with_capacity(mesh.num_faces() * 3 / 2 + 1);
     let mut seen = std::collections::HashSet::with_capacity(mesh.num_faces());
     let mut kept = Vec::with_capacity(mesh.num_faces());
-    for f in mesh.faces() {
+    for (i, f) in mesh.faces().iter().enumerate() {
         let key = |k: usize| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]));
         let mut sorted = *f;
         sorted.sort_unstable();
-        if (0..3).any(|k| edges.get(&key(k)).is_some_and(|&c| c >= 2)) || !seen.insert(sorted) {
+        let fresh = seen.insert(sorted);
+        if i >= fixed && ((0..3).any(|k| edges.get(&key(k)).is_some_and(|&c| c >= 2)) || !fresh) {
             continue;
         }
         for k in 0..3 {
@@ -158,5 +165,11 @@ mod tests {
         assert_eq!(k.num_vertices(), 4, "the unused vertex is dropped");
         let (same, none) = keep_manifold_edges(&k);
         assert_eq!((same, none), (k, 0));
+        // A fixed prefix is kept whatever its topology and counts first: here the third face on
+        // (0, 1) and the repeat are fixed, so the later second face on (0, 1) is the one dropped.
+        let m = Mesh::new(m.vertices().to_vec(), vec![[0, 1, 2], [0, 1, 4], [2, 1, 0], [1, 0, 3]]).unwrap();
+        let (k, dropped) = keep_manifold_edges_after(&m, 3);
+        assert_eq!(dropped, 1);
+        assert_eq!(k.faces(), &[[0, 1, 2], [0, 1, 3], [2, 1, 0]], "renumbered after the unused vertex 3");
     }
 }

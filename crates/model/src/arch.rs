@@ -12,13 +12,14 @@ use crate::ar::decode::ArOptions;
 use crate::ar::ArNet;
 use crate::config::{Arch, Config};
 use crate::data::Item;
-use crate::error::Result;
+use crate::error::{ModelError, Result};
 use crate::params::parameter_counts;
 use crate::train::batch::Batch;
 use crate::train::loss::{StepLosses, Validation};
 use crate::train::optim::AdamW;
+use crate::tssr::canvas::Canvas;
 use crate::tssr::network::TssrNet;
-use crate::tssr::sampler::{cloud_tensor, sample_tokens, SamplerOptions, StepReport};
+use crate::tssr::sampler::{cloud_tensor, sample_canvas, SamplerOptions, StepReport};
 use crate::tssr::{train_step, TrainOptions};
 
 /// A network of either kind.
@@ -96,10 +97,26 @@ impl Network {
         cloud: &PointCloud,
         faces: FaceCount,
         opts: &SamplerOptions,
+        on_step: impl FnMut(&StepReport<'_>),
+    ) -> Result<TokenSeq> {
+        self.sample_canvas(cloud, &Canvas::blank(faces), opts, on_step)
+    }
+
+    /// [`Network::sample_tokens`] from a canvas that may keep faces (TSSR only: the AR baseline
+    /// decodes left to right and cannot fill slots between fixed faces).
+    pub fn sample_canvas(
+        &self,
+        cloud: &PointCloud,
+        canvas: &Canvas,
+        opts: &SamplerOptions,
         mut on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<TokenSeq> {
+        let faces = canvas.faces();
         match self {
-            Network::Tssr(net) => sample_tokens(net, cloud, faces, opts, on_step),
+            Network::Tssr(net) => sample_canvas(net, cloud, canvas, opts, on_step),
+            Network::Ar(_) if canvas.kept_faces() > 0 => Err(ModelError::Input(
+                "the AR baseline cannot keep faces (it decodes left to right); edit with a TSSR checkpoint".into(),
+            )),
             Network::Ar(net) => {
                 let points = cloud_tensor(self.config(), cloud, net.device())?;
                 let ar = ArOptions {

@@ -76,6 +76,14 @@ impl Condition {
         if cloud.is_empty() {
             return Err(ModelError::Input("the point cloud is empty".into()));
         }
+        Condition::from_points_in(cloud, Frame::fit_points(cloud.points(), up)?, points, seed)
+    }
+
+    /// [`Condition::from_points`] in a given frame (an edit's: fitted to the points and the kept mesh).
+    pub fn from_points_in(cloud: &PointCloud, frame: Frame, points: usize, seed: u64) -> Result<Condition> {
+        if cloud.is_empty() {
+            return Err(ModelError::Input("the point cloud is empty".into()));
+        }
         if !cloud.has_normals() {
             return Err(ModelError::Input(
                 "the point cloud has no normals (nx ny nz); the model is conditioned on oriented points: \
@@ -83,7 +91,7 @@ impl Condition {
                     .into(),
             ));
         }
-        let frame = Frame::fit_points(cloud.points(), up)?;
+        let up = frame.up;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n = cloud.len();
         let chosen: Vec<usize> = if n >= points {

@@ -6,6 +6,7 @@
 //!   [`parameter_counts`];
 //! - inference: [`Model`] (load, [`Model::generate`]) on a [`Condition`] (an input mesh or point cloud
 //!   in the model's frame) → [`Generation`], with [`SamplerOptions`];
+//! - editing: [`Model::inpaint`] a [`Region`] of a mesh, [`Model::complete`] a partial mesh → [`Edit`];
 //! - training: [`Trainer`] with [`TrainSettings`] (data: [`data`]), writing a [`RunDir`];
 //! - evaluation: [`evaluate`] a [`Case`] → [`Outcome`], [`summarize`] the [`Row`]s;
 //! - where it runs: [`DeviceChoice`], [`open_device`].
@@ -22,6 +23,7 @@ mod checkpoint;
 mod config;
 pub mod data;
 mod device;
+mod edit;
 mod error;
 mod eval;
 mod infer;
@@ -37,6 +39,7 @@ pub use arch::{matched_config, Network};
 pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
 pub use config::{Arch, Config, ContextKind, RopeDispatch, RopeKind, RopeSemantics, Windows, Wiring};
 pub use device::{open as open_device, DeviceChoice, Opened};
+pub use edit::{evaluate_edit, Edit, EditOutcome, EditRow, EditTask, Region};
 pub use error::{ModelError, Result};
 pub use eval::{
     ceiling, evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions,

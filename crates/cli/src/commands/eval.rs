@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
-use tssr_model::Model;
 use tssr_model::TrainSettings;
+use tssr_model::{EditTask, Model};
 use tssr_model::{folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
 
 use crate::args::input::Up;
@@ -25,10 +25,24 @@ pub enum StrategyArg {
     S3,
 }
 
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TaskArg {
+    /// Generate each mesh from its point cloud (method.md §6).
+    Generate,
+    /// Regenerate a random box of 10–40 % of the faces, the rest kept (method.md §5.3).
+    Inpaint,
+    /// Generate the faces beyond a random plane from their side's points, the rest kept.
+    Complete,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
     checkpoint: CheckpointArg,
+    /// What is evaluated: generation, or an edit (then the report is edit.md, edit.csv, edit.json,
+    /// an OBJ and a PNG per case; the face-count strategy does not apply).
+    #[arg(long, value_enum, default_value_t = TaskArg::Generate)]
+    task: TaskArg,
     /// `procedural:N[:FIRST]` (N held-out test shapes from index FIRST, drawn like the run's training
     /// shapes), `validation:N` (N held-out validation shapes, for tuning: disjoint from the test
     /// shapes) or a directory of meshes (its held-out split unless --split all).
@@ -108,9 +122,21 @@ pub fn run(a: Args) -> Result<()> {
     anyhow::ensure!(!cases.is_empty(), "{}: no meshes to evaluate", a.data);
 
     let opts = EvalOptions { strategy, sampler: opts_sampler, seed: a.seed, metric_points: a.metric_points };
+    let steps = model.trained_steps().map_or(String::new(), |s| format!(", {s} training steps"));
+    let edit = match a.task {
+        TaskArg::Generate => None,
+        TaskArg::Inpaint => Some((EditTask::Inpaint, "in-painting")),
+        TaskArg::Complete => Some((EditTask::Complete, "completion")),
+    };
+    if let Some((task, name)) = edit {
+        let title = format!("{} {name} on {}{steps}", a.label, a.data);
+        let md = crate::report::edit::evaluate_edits(&model, &cases, task, &opts, &a.out, !a.no_renders, &title)?;
+        println!("{md}");
+        eprintln!("wrote {}/{{edit.md, edit.csv, edit.json, *.obj, *.png}}", a.out.display());
+        return Ok(());
+    }
     let mut report = Report::new(&a.out, !a.no_renders)?;
     report.evaluate_all(&model, &cases, &opts)?;
-    let steps = model.trained_steps().map_or(String::new(), |s| format!(", {s} training steps"));
     let title = format!("{} on {}{steps}", a.label, a.data);
     let (_, md) = report.finish(&a.label, &opts, &title)?;
     println!("{md}");

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use tssr_mesh::io::{write_mesh, Input};
+use tssr_mesh::render::{Item, Panel};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
 use tssr_model::Condition;
@@ -22,6 +23,10 @@ pub struct Args {
     /// N: faces to generate (at most the model's limit). Welding can merge a few away; the log says.
     #[arg(long)]
     faces: usize,
+    /// Completion: keep this partial mesh (same coordinates as the input) face for face and generate
+    /// N new faces for the rest of the input (method.md §5.3); the output is both.
+    #[arg(long, value_name = "MESH", conflicts_with = "save_steps")]
+    keep: Option<PathBuf>,
     #[command(flatten)]
     checkpoint: CheckpointArg,
     #[command(flatten)]
@@ -45,6 +50,44 @@ pub struct Args {
     input_limits: MeshInput,
 }
 
+/// `--keep`: completion of the kept mesh to fit the input.
+fn complete(
+    a: &Args,
+    keep: &std::path::Path,
+    input: &Input,
+    faces: FaceCount,
+    opts: &tssr_model::SamplerOptions,
+    model: &tssr_model::Model,
+) -> Result<()> {
+    let kept = a.input_limits.read(keep)?;
+    let scan = match input {
+        Input::Points(c) => c.clone(),
+        // A mesh stands for its surface: a dense sample of it.
+        Input::Mesh(m) => tssr_mesh::pointcloud::sample_points(m, 4 * model.config().points, a.seed)?,
+    };
+    let (bar, start) = (super::inpaint::step_bar(model, opts), Instant::now());
+    let edit = model
+        .complete(&scan, &kept, a.up.into(), faces, opts, a.seed, |r| super::inpaint::advance(&bar, r))
+        .map_err(|e| anyhow::anyhow!("{} with {}: {e}", a.input.display(), keep.display()))?;
+    bar.finish_and_clear();
+    write_mesh(&a.out, &edit.mesh)?;
+    if let Some(png) = &a.render {
+        let frame = edit.frame;
+        let unit_scan = tssr_mesh::PointCloud::new(
+            scan.points().iter().map(|&p| tssr_mesh::geom::to32(frame.to_unit(tssr_mesh::geom::to64(p)))).collect(),
+            None,
+        )?;
+        let unit_kept = frame.mesh_to_unit(&kept)?;
+        let panels = [
+            Panel::new(Item::Points(&unit_scan), format!("input: {} points", scan.len())),
+            Panel::new(Item::Mesh(&unit_kept), format!("kept: {} faces", kept.num_faces())),
+        ];
+        super::inpaint::save_edit_render(&panels, &edit, png)?;
+    }
+    super::inpaint::summarize(&a.input, &a.out, &edit, start.elapsed().as_secs_f64());
+    Ok(())
+}
+
 pub fn run(a: Args) -> Result<()> {
     // Everything that can be refused is checked before the model runs, and nothing is written
     // before the sampler has finished.
@@ -58,6 +101,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     model.check_faces(faces).map_err(|e| anyhow::anyhow!("--faces: {e}"))?;
     let input = a.input_limits.read_input(&a.input)?;
+    if let Some(keep) = &a.keep {
+        return complete(&a, keep, &input, faces, &opts, &model);
+    }
     let cond = Condition::for_model(&input, a.up.into(), model.config(), a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 

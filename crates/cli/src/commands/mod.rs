@@ -5,6 +5,7 @@ pub mod eval;
 pub mod export;
 pub mod generate;
 pub mod import;
+pub mod inpaint;
 pub mod info;
 pub mod inspect;
 pub mod metrics;

@@ -23,7 +23,7 @@ impl Frame {
         let points = || {
             items.iter().flat_map(|item| -> Box<dyn Iterator<Item = V3> + '_> {
                 match item {
-                    Item::Mesh(m) => {
+                    Item::Mesh(m) | Item::Marked(m, _) => {
                         Box::new(m.faces().iter().flatten().map(|&i| geom::to64(m.vertices()[i as usize])))
                     }
                     Item::Points(p) => Box::new(p.points().iter().map(|&v| geom::to64(v))),

@@ -115,6 +115,9 @@ impl RenderOptions {
 pub enum Item<'a> {
     /// A mesh, flat-shaded.
     Mesh(&'a Mesh),
+    /// A mesh whose flagged faces (one flag per face) are drawn in the highlight colour on their
+    /// front (an edit's region, or its new faces).
+    Marked(&'a Mesh, &'a [bool]),
     /// A point cloud.
     Points(&'a PointCloud),
 }
@@ -123,7 +126,7 @@ impl Item<'_> {
     /// True when there is nothing to draw (no faces, or no points).
     pub fn is_empty(&self) -> bool {
         match self {
-            Item::Mesh(m) => m.is_empty(),
+            Item::Mesh(m) | Item::Marked(m, _) => m.is_empty(),
             Item::Points(p) => p.is_empty(),
         }
     }

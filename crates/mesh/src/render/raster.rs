@@ -28,6 +28,8 @@ pub(crate) const BACKGROUND: [u8; 3] = [238, 238, 236];
 const FRONT: [u8; 3] = [176, 192, 214];
 /// Back faces (sRGB): red, so flipped faces and holes show.
 const BACK: [u8; 3] = [222, 84, 72];
+/// Front faces of [`Item::Marked`]'s flagged faces (sRGB): amber.
+const MARKED: [u8; 3] = [236, 178, 64];
 /// Wireframe lines and the silhouette outline (sRGB).
 const LINE: [u8; 3] = [30, 34, 44];
 /// Points without normals, and the front of points with normals (sRGB).
@@ -192,8 +194,9 @@ fn setup_tri(p: [[f64; 3]; 3], w: u32, h: u32) -> Option<Tri> {
 fn setup(item: &Item<'_>, cam: &Camera, w: u32, h: u32, ss: u32) -> Prims {
     let mut prims = Prims { tris: Vec::new(), dots: Vec::new(), colours: Vec::new(), wire_alpha: 1.0 };
     match item {
-        Item::Mesh(mesh) => {
-            let (front, back) = (srgb_to_linear(FRONT), srgb_to_linear(BACK));
+        Item::Mesh(mesh) | Item::Marked(mesh, _) => {
+            let (front, back, marked) = (srgb_to_linear(FRONT), srgb_to_linear(BACK), srgb_to_linear(MARKED));
+            let is_marked = |f: usize| matches!(item, Item::Marked(_, m) if m.get(f) == Some(&true));
             let projected: Vec<Option<(Tri, Rgb)>> = (0..mesh.num_faces())
                 .into_par_iter()
                 .map(|f| {
@@ -205,7 +208,7 @@ fn setup(item: &Item<'_>, cam: &Camera, w: u32, h: u32, ss: u32) -> Prims {
                     let p = [cam.project(corners[0])?, cam.project(corners[1])?, cam.project(corners[2])?];
                     let tri = setup_tri(p, w, h)?;
                     let colour = if cam.faces(corners[0], n) {
-                        shade(cam, n, front)
+                        shade(cam, n, if is_marked(f) { marked } else { front })
                     } else {
                         shade(cam, geom::scale(n, -1.0), back)
                     };

@@ -232,6 +232,27 @@ mod tests {
     }
 
     #[test]
+    fn marked_faces_show_the_highlight_colour() {
+        let m = cube(1.0, [0.0; 3]);
+        let amber = |img: &Image| {
+            (0..img.height())
+                .flat_map(|y| (0..img.width()).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    let [r, g, b] = img.pixel(x, y);
+                    r > g && g as i32 > b as i32 + 40
+                })
+                .count()
+        };
+        let none = vec![false; m.num_faces()];
+        let all = vec![true; m.num_faces()];
+        let plain = render_item(Item::Marked(&m, &none), &opts(96, 96));
+        assert_eq!(plain, render_mesh(&m, &opts(96, 96)), "nothing marked: the plain mesh");
+        assert_eq!(amber(&plain), 0);
+        let marked = render_item(Item::Marked(&m, &all), &opts(96, 96));
+        assert!(amber(&marked) > 1000, "{}", amber(&marked));
+    }
+
+    #[test]
     fn flipped_mesh_shows_the_back_tint() {
         let m = cube(1.0, [0.0; 3]);
         let img = render_mesh(&m.flipped(), &opts(96, 96));

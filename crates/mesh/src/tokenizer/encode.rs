@@ -152,15 +152,15 @@ impl Convention {
 pub fn tokenize(mesh: &Mesh, opts: &TokenizerOptions) -> Result<Tokenized> {
     // §1.1–1.2: up axis and normalisation.
     let frame = if opts.normalize { Frame::fit(mesh, opts.up)? } else { Frame::unnormalized(opts.up) };
+    Ok(tokenize_in(mesh, frame, opts.vocab))
+}
+
+/// Tokenize `mesh` the tssr way in a given `frame` (for a part of a mesh in the whole mesh's frame, as
+/// an edit's kept faces are): quantise, merge, clean, sort, emit. Never fails: out-of-box vertices
+/// clamp to the grid's edge.
+pub fn tokenize_in(mesh: &Mesh, frame: Frame, vocab: Vocab) -> Tokenized {
     let vertices = mesh.vertices();
-    Ok(tokenize_in_frame(
-        vertices.len(),
-        |i| geom::to64(vertices[i]),
-        mesh.faces(),
-        frame,
-        opts.vocab,
-        Convention::Tssr,
-    ))
+    tokenize_in_frame(vertices.len(), |i| geom::to64(vertices[i]), mesh.faces(), frame, vocab, Convention::Tssr)
 }
 
 /// Tokenize a mesh given as float64 vertices and faces under `convention`.

@@ -15,7 +15,7 @@ pub mod text;
 pub mod vocab;
 
 pub use detokenize::{detokenize, DecodeOptions};
-pub use encode::{tokenize, tokenize_with, CleanReport, Convention, Tokenized, TokenizerOptions};
+pub use encode::{tokenize, tokenize_in, tokenize_with, CleanReport, Convention, Tokenized, TokenizerOptions};
 pub use frame::{Frame, Normalization, UpAxis};
 pub use grammar::FaceGrammar;
 pub use released::{ReleasedTokenizer, ReleasedVocab, TriangleSoup};

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use tssr_mesh::tokenizer::{FaceCount, FaceGrammar, TokenSeq, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::PointCloud;
 
+use super::canvas::Canvas;
 use super::noise::kappa;
 use super::released_sampler;
 use crate::config::Config;
@@ -146,15 +147,20 @@ fn decode_row(row: &[f32], temperature: f64, rng: &mut impl Rng) -> u32 {
     best.1
 }
 
-/// The faces of `tokens` (9 per face) that cannot survive decoding: a repeated vertex, or the same
-/// vertex set as an earlier face.
-fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
-    let mut seen = std::collections::HashSet::new();
-    let mut bad = Vec::new();
-    for (f, face) in tokens.chunks_exact(TOKENS_PER_FACE).enumerate() {
-        let mut v: [[u32; 3]; 3] =
-            [[face[0], face[1], face[2]], [face[3], face[4], face[5]], [face[6], face[7], face[8]]];
+/// The new faces of `tokens` (9 per face) that cannot survive decoding: a repeated vertex, or the
+/// same vertex set as a kept face or an earlier new one. Kept faces are never returned.
+fn invalid_faces(tokens: &[u32], canvas: &Canvas) -> Vec<usize> {
+    let vertex_set = |f: usize| {
+        let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
+        let mut v: [[u32; 3]; 3] = [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]];
         v.sort_unstable();
+        v
+    };
+    let n = canvas.faces().get();
+    let mut seen: std::collections::HashSet<_> = (0..n).filter(|&f| canvas.is_kept(f)).map(vertex_set).collect();
+    let mut bad = Vec::new();
+    for f in (0..n).filter(|&f| !canvas.is_kept(f)) {
+        let v = vertex_set(f);
         if v[0] == v[1] || v[1] == v[2] || !seen.insert(v) {
             bad.push(f);
         }
@@ -162,20 +168,21 @@ fn invalid_faces(tokens: &[u32]) -> Vec<usize> {
     bad
 }
 
-/// The faces of `tokens` that would give an edge a third face, taking faces (not in `skip`) in
-/// order of their tokens' mean confidence `p`, most confident first; edges join exactly equal vertices.
-fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize]) -> Vec<usize> {
+/// The new faces of `tokens` that would give an edge a third face, taking the kept faces first and
+/// then the new ones (not in `skip`) in order of their tokens' mean confidence `p`, most confident
+/// first; edges join exactly equal vertices.
+fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize], canvas: &Canvas) -> Vec<usize> {
     let n = tokens.len() / TOKENS_PER_FACE;
     let mean = |f: usize| p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].iter().sum::<f32>();
-    let mut order: Vec<usize> = (0..n).filter(|f| !skip.contains(f)).collect();
+    let (kept, mut order): (Vec<usize>, Vec<usize>) = (0..n).filter(|f| !skip.contains(f)).partition(|&f| canvas.is_kept(f));
     order.sort_by(|&a, &b| mean(b).total_cmp(&mean(a)).then(a.cmp(&b)));
     let mut count: std::collections::HashMap<([u32; 3], [u32; 3]), u8> = std::collections::HashMap::new();
     let mut bad = Vec::new();
-    for f in order {
+    for f in kept.into_iter().chain(order) {
         let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
         let v = |k: usize| [t[3 * k], t[3 * k + 1], t[3 * k + 2]];
         let edges = [(v(0), v(1)), (v(1), v(2)), (v(2), v(0))].map(|(a, b)| if a < b { (a, b) } else { (b, a) });
-        if edges.iter().any(|e| count.get(e).copied().unwrap_or(0) >= 2) {
+        if !canvas.is_kept(f) && edges.iter().any(|e| count.get(e).copied().unwrap_or(0) >= 2) {
             bad.push(f);
             continue;
         }
@@ -187,11 +194,11 @@ fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize]) -> Vec<usize> 
     bad
 }
 
-/// Replace each face of `z` that `grammar` refuses by the most likely face it accepts under the
+/// Replace each new face of `z` that `grammar` refuses by the most likely face it accepts under the
 /// logits `l` (`[S, V]` row-major), where there is one among each token's likeliest bins.
-fn commit_valid_faces(z: &mut [u32], l: &[f32], v: usize, grammar: FaceGrammar) {
+fn commit_valid_faces(z: &mut [u32], l: &[f32], v: usize, grammar: FaceGrammar, canvas: &Canvas) {
     for (f, face) in z.chunks_exact_mut(TOKENS_PER_FACE).enumerate() {
-        if grammar.accepts(face) {
+        if canvas.is_kept(f) || grammar.accepts(face) {
             continue;
         }
         let rows: Vec<Vec<f32>> = (0..TOKENS_PER_FACE)
@@ -240,17 +247,30 @@ fn standard_normal(rng: &mut impl Rng) -> f32 {
 
 /// Generate `faces` faces for `cloud`: exactly 9N coordinate tokens after `opts.steps` steps (fewer
 /// with `early_stop` when a step re-masks nothing).
-///
-/// Work shared by all steps is done once: the point latents (the encoder runs once per mesh), the
-/// rotary tables and level masks; the sculptor pass is skipped when nothing is masked.
 pub fn sample_tokens(
     net: &TssrNet,
     cloud: &PointCloud,
     faces: FaceCount,
     opts: &SamplerOptions,
+    on_step: impl FnMut(&StepReport<'_>),
+) -> Result<TokenSeq> {
+    sample_canvas(net, cloud, &Canvas::blank(faces), opts, on_step)
+}
+
+/// Fill the new slots of `canvas` for `cloud` (plain generation: a blank canvas); the kept faces'
+/// tokens come back unchanged at their positions (method.md §5.3).
+///
+/// Work shared by all steps is done once: the point latents (the encoder runs once per mesh), the
+/// rotary tables and level masks; the sculptor pass is skipped when nothing is masked.
+pub fn sample_canvas(
+    net: &TssrNet,
+    cloud: &PointCloud,
+    canvas: &Canvas,
+    opts: &SamplerOptions,
     mut on_step: impl FnMut(&StepReport<'_>),
 ) -> Result<TokenSeq> {
     let cfg = net.config();
+    let faces = canvas.faces();
     cfg.check_faces(faces.get())?;
     if opts.steps == 0 {
         return Err(ModelError::Input("the sampler needs at least 1 step".into()));
@@ -281,6 +301,11 @@ pub fn sample_tokens(
     };
 
     if opts.method == Method::Released {
+        if canvas.kept_faces() > 0 {
+            return Err(ModelError::Input(
+                "the released sampler cannot keep faces (it re-masks every position); edit with the hybrid or mask-only sampler".into(),
+            ));
+        }
         let mut pass = |x: &[u32], t: u32, task: Task, conf: bool| logits_of(x, t as f64 / 1000.0, task, conf);
         let out = released_sampler::run(&mut pass, s, v, mask, t_steps, &mut rng, |k, z, masked| {
             on_step(&StepReport { step: k, steps: t_steps, tokens: z, masked })
@@ -288,14 +313,21 @@ pub fn sample_tokens(
         return Ok(TokenSeq::new(out)?);
     }
 
-    let mut x = vec![mask; s];
+    // Kept tokens are fixed: never masked, never changed, and not in the re-masking budget, which is
+    // a share of the free positions (all of them in plain generation).
+    let fixed = canvas.fixed_tokens();
+    let free = fixed.iter().filter(|&&f| !f).count();
+    // Editing always applies the edge rule against kept faces (a new face must not give a kept edge a
+    // third face); plain generation only with `edge_rule`.
+    let edge_rule = opts.edge_rule || canvas.kept_faces() > 0;
+    let mut x = canvas.start(mask);
     for k in 0..t_steps {
         let t = k as f64 / t_steps as f64;
         // The most positions that may stay masked after step k (0 after the last step).
         let cap = if k + 1 == t_steps {
             0
         } else {
-            (s as f64 * (1.0 - kappa((k + 1) as f64 / t_steps as f64))).floor() as usize
+            (free as f64 * (1.0 - kappa((k + 1) as f64 / t_steps as f64))).floor() as usize
         };
         match opts.method {
             Method::Hybrid => {
@@ -312,25 +344,30 @@ pub fn sample_tokens(
                 }
                 // Line 2: the refiner's answer z and its confidence p = sigmoid(φ).
                 let (lu, phi) = logits_of(&y, t, Task::Refiner, true)?;
-                let mut z: Vec<u32> = (0..s).map(|i| decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng)).collect();
+                let mut z: Vec<u32> = (0..s)
+                    .map(|i| if fixed[i] { x[i] } else { decode_row(&lu[i * v..(i + 1) * v], 0.0, &mut rng) })
+                    .collect();
                 if opts.face_grammar {
-                    commit_valid_faces(&mut z, &lu, v, FaceGrammar::new(opts.weld));
+                    commit_valid_faces(&mut z, &lu, v, FaceGrammar::new(opts.weld), canvas);
                 }
                 let phi = phi.expect("asked for φ");
                 // Line 3: re-mask where p < σ, the least confident first, at most `cap` (with
                 // `remask_invalid`, the tokens of faces that cannot be decoded count as p = −1).
                 let mut p: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
                 if opts.remask_invalid {
-                    let mut bad = invalid_faces(&z);
-                    if opts.edge_rule {
-                        bad.extend(overfull_edge_faces(&z, &p, &bad));
+                    let mut bad = invalid_faces(&z, canvas);
+                    if edge_rule {
+                        bad.extend(overfull_edge_faces(&z, &p, &bad, canvas));
                     }
                     for f in bad {
                         p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].fill(-1.0);
                     }
                 }
-                let mut unsure: Vec<(f32, usize)> =
-                    (0..s).map(|i| (p[i], i)).filter(|&(p, _)| (p as f64) < opts.sigma || p < 0.0).collect();
+                let mut unsure: Vec<(f32, usize)> = (0..s)
+                    .filter(|&i| !fixed[i])
+                    .map(|i| (p[i], i))
+                    .filter(|&(p, _)| (p as f64) < opts.sigma || p < 0.0)
+                    .collect();
                 unsure.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 unsure.truncate(cap);
                 on_step(&StepReport { step: k, steps: t_steps, tokens: &z, masked: unsure.len() });
@@ -371,6 +408,7 @@ pub fn sample_tokens(
 mod tests {
     use super::*;
     use crate::config::Config;
+    use crate::tssr::canvas::Slot;
     use crate::nn::init::seeded_network;
     use tssr_mesh::pointcloud::sample_points;
 
@@ -449,6 +487,21 @@ mod tests {
         assert_eq!(seen.len(), opts.steps);
     }
 
+    /// The faces of `canvas` with its new slots filled by `new`, in order.
+    fn fill(canvas: &Canvas, new: &[[u32; 9]]) -> Vec<[u32; 9]> {
+        let mut new = new.iter();
+        let faces: Vec<[u32; 9]> = canvas
+            .slots()
+            .iter()
+            .map(|s| match s {
+                Slot::Kept(t) => *t,
+                Slot::New => *new.next().expect("a face per new slot"),
+            })
+            .collect();
+        assert!(new.next().is_none(), "a new slot per face");
+        faces
+    }
+
     #[test]
     fn invalid_faces_are_degenerate_or_repeated() {
         let a = [1, 2, 3, 4, 5, 6, 7, 8, 9];
@@ -456,7 +509,13 @@ mod tests {
         let degenerate = [1, 2, 3, 1, 2, 3, 7, 8, 9];
         let other = [1, 2, 3, 4, 5, 6, 9, 9, 9];
         let seq: Vec<u32> = [a, rotated, degenerate, other].concat();
-        assert_eq!(invalid_faces(&seq), [1, 2]);
+        assert_eq!(invalid_faces(&seq, &Canvas::blank(FaceCount::new(4).unwrap())), [1, 2]);
+        // A kept face is never invalid: here the later kept face makes the earlier new one a repeat.
+        let canvas = Canvas::place(vec![rotated, other], vec![a, degenerate]).unwrap();
+        let seq = fill(&canvas, &[a, degenerate]).concat();
+        assert_eq!(seq.len(), 36);
+        let new: Vec<usize> = (0..4).filter(|&f| !canvas.is_kept(f)).collect();
+        assert_eq!(invalid_faces(&seq, &canvas), new, "the repeat of a kept face and the degenerate face");
     }
 
     /// With the face grammar every output face is one the grammar accepts, even from random
@@ -473,9 +532,18 @@ mod tests {
         let tokens: Vec<u32> = faces.concat();
         let mut p = vec![0.9f32; 36];
         p[9..18].fill(0.2);
-        assert_eq!(overfull_edge_faces(&tokens, &p, &[]), [1]);
+        let blank = Canvas::blank(FaceCount::new(4).unwrap());
+        assert_eq!(overfull_edge_faces(&tokens, &p, &[], &blank), [1]);
         // A face already re-masked for another reason is not counted.
-        assert_eq!(overfull_edge_faces(&tokens, &p, &[0]), Vec::<usize>::new());
+        assert_eq!(overfull_edge_faces(&tokens, &p, &[0], &blank), Vec::<usize>::new());
+        // Kept faces count first, whatever their confidence: the least confident face is kept here,
+        // so the third face on the edge is the least confident new one (face 2).
+        let kept = Canvas::place(vec![faces[1]], vec![faces[0], faces[2], faces[3]]).unwrap();
+        let order = fill(&kept, &[faces[0], faces[2], faces[3]]);
+        let tokens: Vec<u32> = order.concat();
+        let p: Vec<f32> = order.iter().flat_map(|f| [if *f == faces[2] { 0.5 } else { 0.9 }; 9]).collect();
+        let third = order.iter().position(|f| *f == faces[2]).unwrap();
+        assert_eq!(overfull_edge_faces(&tokens, &p, &[], &kept), [third]);
     }
 
     #[test]
@@ -519,6 +587,41 @@ mod tests {
         }
         let again = sample_tokens(&net, &cloud, FaceCount::new(6).unwrap(), &opts, |_| {}).unwrap();
         assert_eq!(out, again, "seeded");
+    }
+
+    /// The kept faces of a canvas come back token for token, whatever the sampler, seed and settings,
+    /// and the re-masking budget counts only the new positions.
+    #[test]
+    fn kept_faces_come_back_unchanged() {
+        let (net, cloud) = setup();
+        let vocab = Vocab::new(net.config().bins).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for seed in 0..6u64 {
+            let face = |rng: &mut ChaCha8Rng| -> [u32; 9] { std::array::from_fn(|_| rng.random_range(0..vocab.bins())) };
+            let kept: Vec<[u32; 9]> = (0..rng.random_range(1..8)).map(|_| face(&mut rng)).collect();
+            let keys: Vec<[u32; 9]> = (0..rng.random_range(1..6)).map(|_| face(&mut rng)).collect();
+            let canvas = Canvas::place(kept, keys).unwrap();
+            let free = 9 * canvas.new_faces();
+            for method in [Method::Hybrid, Method::MaskOnly] {
+                let opts = SamplerOptions { method, steps: 4, sigma: 1.1, seed, early_stop: false, ..Default::default() };
+                let mut seen = Vec::new();
+                let out = sample_canvas(&net, &cloud, &canvas, &opts, |r| seen.push(r.masked)).unwrap();
+                assert_eq!(out.num_faces(), canvas.faces().get());
+                for (slot, got) in canvas.slots().iter().zip(out.faces()) {
+                    match slot {
+                        Slot::Kept(t) => assert_eq!(got, t, "seed {seed} {method:?}"),
+                        Slot::New => assert!(got.iter().all(|&t| vocab.is_coord(t))),
+                    }
+                }
+                for (k, &m) in seen.iter().enumerate() {
+                    assert!(m <= (free as f64 * (1.0 - kappa((k + 1) as f64 / 4.0))).floor() as usize, "{seen:?}");
+                }
+            }
+        }
+        let canvas = Canvas::place(vec![[1; 9]], vec![[2; 9]]).unwrap();
+        let released = SamplerOptions { method: Method::Released, ..Default::default() };
+        let e = sample_canvas(&net, &cloud, &canvas, &released, |_| {}).unwrap_err().to_string();
+        assert!(e.contains("cannot keep faces"), "{e}");
     }
 
     #[test]
