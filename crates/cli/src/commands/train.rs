@@ -134,6 +134,11 @@ struct SettingsArgs {
     /// Train a mask-only model (no refiner pass, no L_uniform, no L_φ).
     #[arg(long, conflicts_with = "resume")]
     no_refiner: bool,
+    /// Share of items (drawn per item) given region mask noise instead of the paper's i.i.d. mask
+    /// noise: whole faces around a random point are masked, to learn filling a hole bounded by kept
+    /// faces (tssr's addition, docs/method.md §2). Default: 0.
+    #[arg(long, conflicts_with = "resume")]
+    region_mask_share: Option<f64>,
     /// Held-out validation shapes. Default: 16.
     #[arg(long, conflicts_with = "resume")]
     validation_items: Option<usize>,
@@ -214,7 +219,9 @@ impl SettingsArgs {
             connection_loss: !self.no_connection_loss,
             lambda_connection: self.lambda_connection.unwrap_or(d.losses.lambda_connection),
             refiner: !self.no_refiner,
+            region_mask_share: self.region_mask_share.unwrap_or(d.losses.region_mask_share),
         };
+        losses.validate().context("--region-mask-share")?;
         let settings = TrainSettings {
             seed: self.seed.unwrap_or(d.seed),
             data,
@@ -469,5 +476,16 @@ mod tests {
         assert!(checked >= 20, "{checked}");
         // Without --resume they parse.
         assert!(Cli::try_parse_from(["tssr", "--out", "r", "--lr", "0.1"]).is_ok());
+    }
+
+    /// `--region-mask-share` lands in the run's settings (default 0, the paper's noise); a share
+    /// outside [0, 1] is refused naming the flag.
+    #[test]
+    fn region_mask_share_is_a_checked_setting() {
+        let share = |s: Option<f64>| SettingsArgs { region_mask_share: s, ..Default::default() }.build();
+        assert_eq!(share(None).unwrap().1.losses.region_mask_share, 0.0);
+        assert_eq!(share(Some(0.3)).unwrap().1.losses.region_mask_share, 0.3);
+        let e = format!("{:#}", share(Some(1.5)).err().unwrap());
+        assert!(e.contains("--region-mask-share") && e.contains("[0, 1]"), "{e}");
     }
 }

@@ -128,6 +128,7 @@ impl Trainer {
                     .into(),
             ));
         }
+        settings.losses.validate()?;
         let vocab = Vocab::new(config.bins)?;
         let (data, scans) = Dataset::new(settings.data.clone(), settings.seed, vocab, config.points)?;
         let opt = AdamW::new(&varmap, settings.optim)?;
@@ -351,6 +352,19 @@ mod tests {
         let too_big = TrainSettings { data: DataOptions { max_faces: 10_000, ..settings().data }, ..settings() };
         let e = Trainer::new(micro(), too_big, &dev).err().unwrap().to_string();
         assert!(e.contains("max_faces"), "{e}");
+    }
+
+    /// Settings stored before the region mask share existed (a run.json or checkpoint of an older
+    /// binary) read with share 0, the paper's noise; a share outside [0, 1] is refused.
+    #[test]
+    fn older_settings_read_with_no_region_noise_and_a_bad_share_is_refused() {
+        let mut json = serde_json::to_value(settings()).unwrap();
+        json["losses"].as_object_mut().unwrap().remove("region_mask_share").unwrap();
+        let metadata = BTreeMap::from([(KEY_SETTINGS.to_string(), json.to_string())]);
+        assert_eq!(TrainSettings::of_checkpoint(&metadata), Some(settings()));
+        let bad = TrainSettings { losses: TrainOptions { region_mask_share: 2.0, ..Default::default() }, ..settings() };
+        let e = Trainer::new(micro(), bad, &Device::Cpu).err().unwrap().to_string();
+        assert!(e.contains("region mask share 2"), "{e}");
     }
 
     /// `init_from` keeps every weight of the checkpoint, draws only what the new config adds (the

@@ -6,15 +6,15 @@ use candle_core::{DType, Device, Tensor, D};
 use rand::Rng;
 
 use super::losses::{connection_loss, weighted_bce_with_logits};
-use super::noise::{draw_t, mask_noise};
-use crate::error::Result;
+use super::noise::{draw_t, mask_noise, region_mask_noise};
+use crate::error::{ModelError, Result};
 use crate::nn::context::Task;
 use crate::train::batch::Batch;
 use crate::train::loss::{mask_f32, weighted_cross_entropy, StepLosses};
 use crate::train::optim::AdamW;
 use crate::tssr::network::{LevelInputs, TssrNet};
 
-/// Which losses a step uses (the ablation switches of the trainer).
+/// Which losses and noise a step uses (the ablation switches of the trainer).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainOptions {
     /// L_connection on (λ_conn = `lambda_connection`).
@@ -23,11 +23,29 @@ pub struct TrainOptions {
     pub lambda_connection: f64,
     /// The refiner pass, L_uniform and L_φ (off: a mask-only model).
     pub refiner: bool,
+    /// The share of items, drawn per item, noised by [`region_mask_noise`] instead of the paper's
+    /// i.i.d. mask noise (tssr's addition, docs/method.md §2; 0: the paper's method). Settings stored
+    /// before it existed read as 0.
+    #[serde(default)]
+    pub region_mask_share: f64,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { connection_loss: true, lambda_connection: 1.0, refiner: true }
+        TrainOptions { connection_loss: true, lambda_connection: 1.0, refiner: true, region_mask_share: 0.0 }
+    }
+}
+
+impl TrainOptions {
+    /// Refuse a region mask share outside [0, 1].
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.region_mask_share) {
+            return Err(ModelError::Input(format!(
+                "region mask share {} is not in [0, 1] (the share of items given region noise)",
+                self.region_mask_share
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -84,6 +102,27 @@ fn argmax_rows(logits: &Tensor) -> Result<Vec<u32>> {
     Ok(logits.argmax(D::Minus1)?.flatten_all()?.to_vec1()?)
 }
 
+/// Line 1's x_m and its masked positions for every item of `batch` at its time `ts[i]`: each item is
+/// given region noise with probability `opts.region_mask_share`, else i.i.d. mask noise. At share 0
+/// nothing more is drawn from `rng` than the paper's method draws, so such runs keep their noise.
+fn noise_batch(batch: &Batch, ts: &[f64], opts: &TrainOptions, mask: u32, rng: &mut impl Rng) -> (Vec<u32>, Vec<bool>) {
+    let s = batch.s;
+    let mut x_m = Vec::with_capacity(batch.b * s);
+    let mut masked = Vec::with_capacity(batch.b * s);
+    for (i, &t) in ts.iter().enumerate() {
+        let r = i * s..(i + 1) * s;
+        let (x1, valid) = (&batch.x1[r.clone()], &batch.valid[r]);
+        let region = opts.region_mask_share > 0.0 && rng.random_bool(opts.region_mask_share);
+        let (x, m) = match region {
+            true => region_mask_noise(x1, valid, t, mask, rng),
+            false => mask_noise(x1, valid, t, mask, rng),
+        };
+        x_m.extend(x);
+        masked.extend(m);
+    }
+    (x_m, masked)
+}
+
 /// One step of Algorithm 1 on `batch`: noise, sculptor pass, sample, refiner pass, the four losses,
 /// backward, clip, AdamW. Returns the losses.
 pub fn train_step(
@@ -104,6 +143,7 @@ pub fn train_step_phased(
     opts: &TrainOptions,
     rng: &mut impl Rng,
 ) -> Result<(StepLosses, StepPhases)> {
+    opts.validate()?;
     let mut laps = Laps(Instant::now());
     let mut phases = StepPhases::default();
     let device: Device = batch.points.device().clone();
@@ -113,14 +153,7 @@ pub fn train_step_phased(
 
     // Line 1: t per item, x_m = mask-noised x1.
     let ts: Vec<f64> = (0..b).map(|_| draw_t(rng)).collect();
-    let mut x_m = Vec::with_capacity(b * s);
-    let mut masked = Vec::with_capacity(b * s);
-    for (i, &t) in ts.iter().enumerate() {
-        let r = i * s..(i + 1) * s;
-        let (x, m) = mask_noise(&batch.x1[r.clone()], &batch.valid[r], t, vocab_v, rng);
-        x_m.extend(x);
-        masked.extend(m);
-    }
+    let (x_m, masked) = noise_batch(batch, &ts, opts, vocab_v, rng);
     let t = Tensor::from_vec(ts.iter().map(|&t| t as f32).collect::<Vec<_>>(), b, &device)?;
     let valid = batch.valid_mask(&device)?;
     let levels = LevelInputs::new(cfg, s, valid.as_ref(), &device)?;
@@ -156,7 +189,8 @@ pub fn train_step_phased(
     phases.sculptor = laps.lap();
 
     if opts.refiner {
-        // Line 3: fill every masked position with a sample of the sculptor (no gradient).
+        // Line 3: fill every masked position with a sample of the sculptor (no gradient); region
+        // noise differs only in which positions `masked` flags.
         let x_u = sample_masked(&l_m_flat.detach(), &x_m, &masked, rng)?;
         // Line 4: refiner pass; L_uniform over all real positions.
         let ctx = net.context_tokens(&latents, &t, Task::Refiner)?;
@@ -242,5 +276,68 @@ mod tests {
             train_step(&net, &batch(&cfg), &mut opt, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1)).unwrap();
         assert_eq!((l.uniform, l.phi, l.connection), (0.0, 0.0, 0.0));
         assert!((l.total - l.mask).abs() < 1e-9);
+    }
+
+    fn noised(b: &Batch, opts: &TrainOptions, rng: &mut rand_chacha::ChaCha8Rng) -> (Vec<u32>, Vec<bool>) {
+        let ts: Vec<f64> = (0..b.b).map(|_| draw_t(rng)).collect();
+        noise_batch(b, &ts, opts, 99, rng)
+    }
+
+    /// At region share 0 the noise is the paper's, drawn from the same stream: seeded runs trained
+    /// before the option existed reproduce exactly.
+    #[test]
+    fn share_zero_is_the_iid_noise_of_the_same_stream() {
+        let b = batch(&Config::micro());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let got = noised(&b, &TrainOptions::default(), &mut rng);
+        let mut old = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let ts: Vec<f64> = (0..b.b).map(|_| draw_t(&mut old)).collect();
+        let (mut x, mut m) = (Vec::new(), Vec::new());
+        for (i, &t) in ts.iter().enumerate() {
+            let r = i * b.s..(i + 1) * b.s;
+            let (xi, mi) = mask_noise(&b.x1[r.clone()], &b.valid[r], t, 99, &mut old);
+            x.extend(xi);
+            m.extend(mi);
+        }
+        assert_eq!(got, (x, m));
+        assert_eq!(rng, old, "no extra draws");
+    }
+
+    /// At region share 1 every item's mask is whole real faces, at least one.
+    #[test]
+    fn share_one_masks_whole_faces_in_every_item() {
+        let b = batch(&Config::micro());
+        let opts = TrainOptions { region_mask_share: 1.0, ..Default::default() };
+        for seed in 0..8 {
+            let (x, m) = noised(&b, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+            for item in 0..b.b {
+                let r = item * b.s..(item + 1) * b.s;
+                let faces: Vec<_> = m[r.clone()].chunks_exact(9).collect();
+                assert!(faces.iter().all(|f| f.iter().all(|&v| v == f[0])), "seed {seed} item {item}");
+                assert!(faces.iter().any(|f| f[0]), "seed {seed} item {item}: nothing masked");
+                assert!(r.clone().all(|i| !m[i] || (b.valid[i] && x[i] == 99)));
+            }
+        }
+    }
+
+    /// Region-noised items go through the whole step (the refiner fills what `masked` flags), and a
+    /// share outside [0, 1] is refused.
+    #[test]
+    fn region_noise_trains_and_a_bad_share_is_refused() {
+        let cfg = Config::micro();
+        let vm = VarMap::new();
+        let net = TssrNet::new(&cfg, VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+        let mut opt = AdamW::new(&vm, AdamWConfig::default()).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let opts = TrainOptions { region_mask_share: 1.0, ..Default::default() };
+        let l = train_step(&net, &batch(&cfg), &mut opt, &opts, &mut rng).unwrap();
+        for v in [l.total, l.mask, l.uniform, l.phi, l.connection] {
+            assert!(v.is_finite() && v > 0.0, "{l:?}");
+        }
+        for share in [-0.1, 1.5, f64::NAN] {
+            let opts = TrainOptions { region_mask_share: share, ..Default::default() };
+            let e = train_step(&net, &batch(&cfg), &mut opt, &opts, &mut rng).unwrap_err().to_string();
+            assert!(e.contains("region mask share") && e.contains("[0, 1]"), "{e}");
+        }
     }
 }

@@ -15,7 +15,9 @@ use crate::tssr::network::{LevelInputs, TssrNet};
 use crate::tssr::noise::mask_noise;
 
 /// The sculptor's masked-token CE and accuracy on held-out `items` at t ∈ {¼, ½, ¾}, with masks
-/// drawn from `seed` (the same every time: comparable across a run); no gradient, no update.
+/// drawn from `seed` (the same every time: comparable across a run); no gradient, no update. The
+/// masks are the paper's i.i.d. noise whatever the run's region mask share, so runs with and without
+/// region noise are scored alike.
 pub fn score(net: &TssrNet, items: &[Item], seed: u64, device: &Device) -> Result<Validation> {
     let cfg = net.config();
     let vocab = Vocab::new(cfg.bins)?;
