@@ -277,6 +277,7 @@ mod tests {
     fn inpainting_keeps_every_other_face_bit_for_bit() {
         let m = model();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut edited = 0;
         for seed in 0..8u64 {
             let input = shape(seed);
             assert_eq!(topology(&input).non_manifold_edges, 0);
@@ -293,8 +294,11 @@ mod tests {
             let opts = SamplerOptions { steps: 3, seed, ..Default::default() };
             let edit = m.inpaint(&input, UpAxis::Y, &region, k, &opts, seed, |_| {}).unwrap();
             check(&input, &selected, &edit);
-            assert_eq!(edit.tokens.num_faces(), tokenize_in(&edit.mesh, Frame::fit(&input, UpAxis::Y).unwrap(), Vocab::new(m.config().bins).unwrap()).tokens.num_faces());
+            edited += 1;
+            let again = tokenize_in(&edit.mesh, edit.frame, Vocab::new(m.config().bins).unwrap()).tokens;
+            assert_eq!(edit.tokens, again, "the result's tokens are its re-sorted tokenization");
         }
+        assert!(edited >= 6, "only {edited} of 8 regions selected part of their shape");
     }
 
     #[test]
