@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Checks a tssr report page (index.html) in a real headless Chromium: the page loads with no script
-error, the tables are there and sort, every 3D view is non-blank on a screenshot, the wireframe toggle
-changes the picture, the 2D-canvas fallback draws too, an empty output still renders, and the page
-has no horizontal scrollbar at 1280 px. Python standard library only (PNG decoding included).
+error, the tables are there and sort, every 3D view is non-blank on a screenshot, the wireframe switch
+and the generated/ground-truth flip change the picture, without WebGL the PNG sheets show instead, an
+empty output still renders, a page of 100 cases draws every view once scrolled to with one WebGL
+context, and the page has no horizontal scrollbar at 1280 px. Prints the load times (the page's own
+performance marks). Python standard library only (PNG decoding included).
 
 usage: test-report.py CHROMIUM REPORT_DIR   (scripts/test-report.sh calls it)
-env:   REPORT_ALLOW_2D=1  accept the 2D-canvas renderer when this Chromium has no WebGL
 """
 
 import json
@@ -22,6 +23,14 @@ import zlib
 BG = (238, 238, 236)
 WIDTH = 1280
 MAX_SHOT = 8000
+MANY = 100
+# Put before the page's scripts: counts the WebGL contexts the page asks for.
+COUNT_CONTEXTS = (
+    "<script>(function () { var n = 0, get = HTMLCanvasElement.prototype.getContext;"
+    " HTMLCanvasElement.prototype.getContext = function (type) {"
+    " if (/webgl/.test(type)) document.documentElement.setAttribute('data-webgl-contexts', String(++n));"
+    " return get.apply(this, arguments); }; })();</script>"
+)
 
 
 def chromium(browser, url, *extra, height=2000, timeout=120):
@@ -109,14 +118,16 @@ def png_rgb(path):
     return w, h, rows
 
 
-def rects(dom):
-    """Each view canvas: (item, x, y, w, h) from its data-rect."""
+def rects(dom, tag="canvas", kind=r'data-item="(\w+)"'):
+    """Each view canvas (or other tag): (item, x, y, w, h) from its data-rect, if it has a size."""
     out = []
-    for tag in re.findall(r"<canvas[^>]*>", dom):
-        item = re.search(r'data-item="(\w+)"', tag)
-        rect = re.search(r'data-rect="([\d.,-]+)"', tag)
+    for t in re.findall(r"<%s[^>]*>" % tag, dom):
+        item = re.search(kind, t)
+        rect = re.search(r'data-rect="([\d.,-]+)"', t)
         if item and rect:
-            out.append((item.group(1), *[int(float(v)) for v in rect.group(1).split(",")]))
+            r = (item.group(1), *[int(float(v)) for v in rect.group(1).split(",")])
+            if r[3] > 0 and r[4] > 0:
+                out.append(r)
     return out
 
 
@@ -145,7 +156,15 @@ def fail(msg):
     raise SystemExit("FAIL: " + msg)
 
 
-def check_dom(browser, url, what, allow_2d, cases):
+def timings(a):
+    """The page's load times (ms from the start of navigation)."""
+    t = tuple(a.get("data-%s-ms" % k, "—") for k in ("script", "first-view", "ready"))
+    return "script at %s ms, first view at %s ms, views in sight at %s ms" % t
+
+
+def check_dom(browser, url, what, cases, interaction):
+    """A #selftest load: no error, every view drawn once scrolled to and non-blank, the interaction
+    check as expected (all of that only with WebGL: with webgl=0 the PNG fallback instead)."""
     dom, err, secs = chromium(browser, url, "--virtual-time-budget=10000", "--dump-dom")
     a = root_attrs(dom)
     bad = console_errors(err)
@@ -153,26 +172,56 @@ def check_dom(browser, url, what, allow_2d, cases):
         fail("%s: console messages:\n  %s" % (what, "\n  ".join(bad[:10])))
     if a.get("data-viewer") != "ready" or "data-viewer-errors" in a:
         fail("%s: viewer %r, errors %r" % (what, a.get("data-viewer"), a.get("data-viewer-errors")))
-    if a.get("data-renderer") != "webgl" and not (allow_2d or "renderer=2d" in url):
-        fail("%s: renderer %r (no WebGL; REPORT_ALLOW_2D=1 accepts the 2D fallback)" % (what, a.get("data-renderer")))
+    webgl = "webgl=0" not in url
+    if a.get("data-renderer") != ("webgl" if webgl else "none"):
+        fail("%s: renderer %r (does this Chromium have WebGL 2?)" % (what, a.get("data-renderer")))
     if a.get("data-views") != str(3 * cases):
         fail("%s: %s views, expected %d" % (what, a.get("data-views"), 3 * cases))
-    if a.get("data-blank-views") != "0":
-        fail("%s: %s blank views" % (what, a.get("data-blank-views")))
-    if a.get("data-interaction") != "orbit linked zoom reset toggle":
-        fail("%s: drag, wheel, double-click and toggle gave %r" % (what, a.get("data-interaction")))
     if a.get("data-hscroll") != "no":
         fail("%s: the page scrolls sideways at %d px" % (what, WIDTH))
-    print("ok  %-34s renderer %s, %s views drawn, script at %s ms, ready at %s ms (%.1f s with browser start)"
-          % (what, a.get("data-renderer"), a.get("data-views"), a.get("data-script-ms"), a.get("data-ready-ms"), secs))
+    if webgl:
+        if a.get("data-unreached") != "0":
+            fail("%s: %s cases not drawn once scrolled to" % (what, a.get("data-unreached")))
+        if a.get("data-blank-views") != "0":
+            fail("%s: %s blank views" % (what, a.get("data-blank-views")))
+        if a.get("data-interaction") != interaction:
+            fail("%s: drag, wheel, double-click, toggle and flip gave %r, expected %r"
+                 % (what, a.get("data-interaction"), interaction))
+    elif "no-webgl" not in a.get("class", "").split():
+        fail("%s: no WebGL but the page does not say so (class %r)" % (what, a.get("class")))
+    print("ok  %-34s renderer %s (three.js r%s), %s views, %s (%.1f s with browser start)"
+          % (what, a.get("data-renderer"), a.get("data-three", "—"), a.get("data-views"), timings(a), secs))
     return dom, a
+
+
+def shoot(browser, url, height, path):
+    _, err, _ = chromium(browser, url, "--virtual-time-budget=10000", "--screenshot=" + path, height=height)
+    if not os.path.exists(path):
+        fail("no screenshot (%s): %s" % (url, err[-2000:]))
+    return png_rgb(path)
+
+
+def variant(report, name, html):
+    """A copy of the page beside it (its PNGs resolve); returns its file:// URL."""
+    path = os.path.join(report, name)
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(html)
+    return "file://" + path
+
+
+def many_cases(html, n):
+    """The page with its case sections repeated to n cases (ids renumbered), counting WebGL contexts."""
+    sections = re.findall(r'<section class="case" id="case-\d+">.*?</section>\n', html, re.S)
+    start, end = html.index(sections[0]), html.index(sections[-1]) + len(sections[-1])
+    cases = [re.sub(r'(id="|href="#)case-\d+"', r'\g<1>case-%d"' % k, sections[k % len(sections)]) for k in range(n)]
+    page = html[:start] + "".join(cases) + html[end:]
+    return page.replace("<head>", "<head>\n" + COUNT_CONTEXTS, 1)
 
 
 def main():
     if len(sys.argv) != 3:
         raise SystemExit(__doc__)
     browser, report = sys.argv[1], os.path.abspath(sys.argv[2])
-    allow_2d = os.environ.get("REPORT_ALLOW_2D") == "1"
     page = os.path.join(report, "index.html")
     html = open(page, encoding="utf-8").read()
     cases = html.count('<section class="case"')
@@ -182,16 +231,18 @@ def main():
         if needle not in html:
             fail("the page lacks %s" % needle)
     url = "file://" + page
+    # The interaction check's case flips to its ground truth where the page has ⇄ buttons.
+    interaction = "orbit linked zoom reset toggle" + (" flip" if 'class="flip"' in html else "")
     print("%s: %d cases, %.0f kB" % (page, cases, len(html.encode()) / 1000))
 
-    # 1. Plain load: no error, every view drawn (the page's own count), tables there.
-    dom, _ = check_dom(browser, url + "#selftest", "load (WebGL)", allow_2d, cases)
+    # 1. Self-test load: no error, every view drawn once scrolled to (the page's own count), tables there.
+    dom, _ = check_dom(browser, url + "#selftest", "load (WebGL)", cases, interaction)
     body = dom.split('id="mesh-table"', 1)[1].split("</table>", 1)[0]
     if body.count("<tr data-case=") != cases:
         fail("the mesh table has %d rows for %d cases" % (body.count("<tr data-case="), cases))
 
     # 2. Sorting: #sort=8-desc sorts by F1 (column 8), highest first; the cases follow.
-    dom_sorted, _ = check_dom(browser, url + "#selftest&sort=8-desc", "sorted by F1", allow_2d, cases)
+    dom_sorted, _ = check_dom(browser, url + "#selftest&sort=8-desc", "sorted by F1", cases, interaction)
     table = dom_sorted.split('id="mesh-table"', 1)[1].split("</table>", 1)[0]
     f1 = []
     for tr in re.findall(r"<tr data-case=.*?</tr>", table):
@@ -206,7 +257,8 @@ def main():
         fail("cases not in the table's order: %r vs %r" % (table_order, section_order))
     print("ok  sorting: F1 %s, cases follow" % ", ".join("—" if x is None else "%.3f" % x for x in f1))
 
-    # 3. Screenshots: every view canvas non-blank; the wireframe toggle changes the generated view.
+    # 3. Screenshots: every view canvas non-blank; the wireframe switch changes the generated views
+    # and not the points.
     views = rects(dom)
     if len(views) != 3 * cases:
         fail("%d canvases with a place, expected %d" % (len(views), 3 * cases))
@@ -214,13 +266,9 @@ def main():
     # the page's own read-back above, data-blank-views).
     height = min(max(y + h for _, _, y, _, h in views) + 40, MAX_SHOT)
     views = [v for v in views if v[2] + v[4] <= height]
-    shots, shot_dir = {}, tempfile.mkdtemp(prefix="tssr-report-shots-")
-    for name, frag in (("default", "#selftest"), ("nowire", "#selftest&wire=0")):
-        path = os.path.join(shot_dir, "%s.png" % name)
-        _, err, _ = chromium(browser, url + frag, "--virtual-time-budget=10000", "--screenshot=" + path, height=height)
-        if not os.path.exists(path):
-            fail("no screenshot (%s): %s" % (name, err[-2000:]))
-        shots[name] = png_rgb(path)
+    shot_dir = tempfile.mkdtemp(prefix="tssr-report-shots-")
+    shots = {name: shoot(browser, url + frag, height, os.path.join(shot_dir, name + ".png"))
+             for name, frag in (("default", "#selftest"), ("nowire", "#selftest&wire=0"))}
     w, h, rows = shots["default"]
     if w != WIDTH or h < height:
         fail("screenshot is %dx%d, expected %dx%d" % (w, h, WIDTH, height))
@@ -237,29 +285,53 @@ def main():
     print("ok  screenshots (%s): ink of the %d views shot %d..%d px; wireframe off changes %r px of the generated views"
           % (shot_dir, len(views), min(inks), max(inks), changed))
 
-    # 4. The 2D-canvas fallback draws every view too.
-    check_dom(browser, url + "#selftest&renderer=2d", "2D-canvas fallback", allow_2d, cases)
+    # 4. Without WebGL the PNG sheets show instead of the views (where the report has them).
+    dom_none, _ = check_dom(browser, url + "#selftest&webgl=0", "no WebGL: the PNG sheets", cases, interaction)
+    if rects(dom_none):
+        fail("no WebGL, yet the views are shown")
+    sheets = rects(dom_none, "img", r'class="(sheet)"')
+    if 'class="sheet"' in html:
+        if len(sheets) != cases:
+            fail("no WebGL: %d PNG sheets shown for %d cases" % (len(sheets), cases))
+        sheet_height = min(max(y + h for _, _, y, _, h in sheets) + 40, MAX_SHOT)
+        rows_none = shoot(browser, url + "#selftest&webgl=0", sheet_height, os.path.join(shot_dir, "none.png"))[2]
+        sheet_inks = [ink(rows_none, r) for r in sheets if r[2] + r[4] <= sheet_height]
+        if not sheet_inks or min(sheet_inks) < 1000:
+            fail("no WebGL: a blank PNG sheet on the screenshot: %r" % sheet_inks)
+        print("ok  no WebGL: %d PNG sheets shown, ink %d..%d px" % (len(sheets), min(sheet_inks), max(sheet_inks)))
 
-    # 5. An empty output still renders (a copy of the page whose first case generated nothing).
-    m = re.search(r'(<script type="application/json" class="scene">)(.*?)(</script>)', html, re.S)
-    scene = json.loads(m.group(2))
-    scene["gen"] = {"nv": 0, "nf": 0, "p": "", "f": "", "iw": 2}
-    empty = html[: m.start(2)] + json.dumps(scene) + html[m.end(2) :]
-    empty_page = os.path.join(report, "index-empty-output.html")
-    with open(empty_page, "w", encoding="utf-8") as f:
-        f.write(empty)
+    variants = []
     try:
-        check_dom(browser, "file://" + empty_page + "#selftest", "an empty output", allow_2d, cases)
-    finally:
-        os.remove(empty_page)
+        # 5. An empty output still renders (a copy of the page whose first case generated nothing).
+        m = re.search(r'(<script type="application/json" class="scene">)(.*?)(</script>)', html, re.S)
+        scene = json.loads(m.group(2))
+        scene["gen"] = {"nv": 0, "nf": 0, "p": "", "f": "", "iw": 2}
+        variants.append(variant(report, "index-empty-output.html", html[: m.start(2)] + json.dumps(scene) + html[m.end(2) :]))
+        check_dom(browser, variants[-1] + "#selftest", "an empty output", cases, interaction)
 
-    # 6. Load time without the self-test (views drawn in idle frames, visible first).
+        # 6. Many cases: every view drawn once scrolled to, with one WebGL context for the page; a
+        # plain load draws only the cases in (or near) sight.
+        variants.append(variant(report, "index-many.html", many_cases(html, MANY)))
+        _, a = check_dom(browser, variants[-1] + "#selftest", "%d cases" % MANY, MANY, interaction)
+        if a.get("data-webgl-contexts") != "1":
+            fail("%d cases: %s WebGL contexts" % (MANY, a.get("data-webgl-contexts")))
+        dom_many, err, secs = chromium(browser, variants[-1], "--virtual-time-budget=20000", "--dump-dom")
+        a = root_attrs(dom_many)
+        if console_errors(err) or a.get("data-viewer") != "ready":
+            fail("%d cases, plain load: viewer %r, console %r" % (MANY, a.get("data-viewer"), console_errors(err)[:5]))
+        if int(a.get("data-drawn-cases", "0")) >= MANY:
+            fail("%d cases, plain load: all drawn, expected only those in sight" % MANY)
+        print("ok  %d cases, plain load: one WebGL context, %s cases drawn, %s" % (MANY, a.get("data-drawn-cases"), timings(a)))
+    finally:
+        for v in variants:
+            os.remove(v[len("file://"):])
+
+    # 7. Load time without the self-test (the cases in sight drawn in the first frames).
     dom_plain, err, secs = chromium(browser, url, "--virtual-time-budget=20000", "--dump-dom")
     a = root_attrs(dom_plain)
     if console_errors(err) or a.get("data-viewer") != "ready":
         fail("plain load: viewer %r, console %r" % (a.get("data-viewer"), console_errors(err)[:5]))
-    print("ok  plain load: script at %s ms, every view drawn at %s ms (%.1f s with browser start)"
-          % (a.get("data-script-ms"), a.get("data-ready-ms"), secs))
+    print("ok  plain load: %s cases drawn, %s (%.1f s with browser start)" % (a.get("data-drawn-cases"), timings(a), secs))
     shutil.rmtree(shot_dir, ignore_errors=True)
     print("PASS")
 

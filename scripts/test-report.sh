@@ -2,14 +2,14 @@
 # The report page in a real headless Chromium (issue 15, part 3): builds tssr, writes a small eval
 # report with the built-in model, and checks its index.html with scripts/test-report.py (loads with
 # no console error, tables there and sortable, every 3D view non-blank on a screenshot, the wireframe
-# toggle changes the picture, the 2D fallback and an empty output render, no sideways scrolling at
-# 1280 px).
+# switch and the ground-truth flip change the picture, the PNG sheets without WebGL, an empty output,
+# 100 cases on one WebGL context, no sideways scrolling at 1280 px). Chromium draws WebGL in
+# software (SwiftShader) where there is no GPU.
 #
 # usage: scripts/test-report.sh [REPORT_DIR]   (an existing report to check instead of a new one)
 # env:   TSSR=path/to/tssr (default: a release build; after `cargo test`, target/debug/tssr is a
 #        fresh optimised build: `TSSR=target/debug/tssr scripts/test-report.sh` saves the release
-#        build), CHROMIUM=path/to/chromium,
-#        REPORT_ALLOW_2D=1 (accept the 2D-canvas renderer where Chromium has no WebGL)
+#        build), CHROMIUM=path/to/chromium
 # Installs Debian's chromium (and python3) with apt-get when they are absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,8 +1,8 @@
 //! The report's `index.html`: the settings, the summary and per-mesh tables as sortable HTML tables,
 //! then every case as three interactive 3D views (input points | generated | ground truth, see
-//! `viewer.js`) beside its numbers, with its PNG sheet as the fallback. Self-contained: the styles,
-//! the scripts and every case's scene are in the page (it opens from disk with no network); only the
-//! PNGs are files beside it.
+//! `viewer.js`, drawn with the vendored three.js: `vendor/three/README.md`) beside its numbers, with
+//! its PNG sheet as the fallback. Self-contained: the styles, the scripts and every case's scene are in
+//! the page (it opens from disk with no network); only the PNGs are files beside it.
 
 use std::fmt::Write as _;
 
@@ -15,6 +15,8 @@ const TEMPLATE: &str = include_str!("page.html");
 const CSS: &str = include_str!("page.css");
 const SORT_JS: &str = include_str!("sort.js");
 const VIEWER_JS: &str = include_str!("viewer.js");
+/// three.js and its OrbitControls as one classic script (the global `THREE`), licence included.
+const THREE_JS: &str = include_str!("vendor/three/three.min.js");
 
 /// What the page shows.
 pub struct Page<'a> {
@@ -302,12 +304,21 @@ fn case_section(i: usize, r: &Row, ceiling: Option<&Row>, scene: Option<&Scene>,
         let reference = s.reference_faces.map_or("no ground truth".to_string(), |n| format!("ground truth: {n} faces"));
         h.push_str("<div class=\"views\">");
         for (item, caption) in [("points", points), ("gen", generated), ("gt", reference)] {
+            let caption = escape(&caption);
             let _ = write!(
                 h,
-                "<figure><canvas width=\"280\" height=\"280\" data-item=\"{item}\" aria-label=\"{0}: {1}\"></canvas><figcaption>{1}</figcaption></figure>",
-                name,
-                escape(&caption)
+                "<figure><canvas width=\"280\" height=\"280\" data-item=\"{item}\" aria-label=\"{name}: {caption}\"></canvas><figcaption>"
             );
+            // The generated view can show the ground truth in its place (viewer.js).
+            if item == "gen" && s.reference_faces.is_some() {
+                let _ = write!(
+                    h,
+                    "<span class=\"what\">{caption}</span> <button type=\"button\" class=\"flip\" aria-pressed=\"false\" title=\"show the ground truth in this view, and back\">⇄ ground truth</button>"
+                );
+            } else {
+                h.push_str(&caption);
+            }
+            h.push_str("</figcaption></figure>");
         }
         h.push_str("</div>\n");
     }
@@ -350,6 +361,7 @@ pub fn page(p: &Page<'_>) -> String {
             ("noscript_png", noscript_png),
             ("cases", &cases),
             ("sort_js", SORT_JS),
+            ("three_js", THREE_JS),
             ("viewer_js", VIEWER_JS),
         ],
     )
@@ -420,9 +432,13 @@ mod tests {
         assert!(p.contains("<td data-v=\"0.75\">0.7500</td>"), "numbers sort by their value");
         assert!(p.contains("<td data-v=\"\">—</td>"), "a missing value sorts last");
         assert!(p.contains("<td class=\"bad\" data-v=\"0\">0</td>"), "an empty output stands out");
-        // The scripts are inline, none loads anything.
-        assert!(p.contains("querySelectorAll('table.sortable')") && p.contains("getContext('webgl'"));
-        assert!(!p.contains("<script src") && !p.contains("http://") && !p.contains("https://"));
+        // The scripts are inline, three.js before the viewer; none loads anything (the library's one
+        // URL is the XHTML namespace).
+        let three = p.find("var THREE=").expect("three.js in the page");
+        assert!(p.contains("querySelectorAll('table.sortable')") && p.find("new THREE.WebGLRenderer") > Some(three));
+        let ours = p.replace(THREE_JS, "");
+        assert!(!ours.contains("<script src") && !ours.contains("http://") && !ours.contains("https://"));
+        assert!(!p.contains("<link") && !p.contains("import(") && !p.contains("fetch("));
         assert!(!p.contains("{{"), "every marker filled");
         assert_eq!(p.matches("<script").count(), p.matches("</script>").count());
         assert!(p.contains("id=\"opt-png\"") && p.contains("src=\"shape000_box.png\""));
@@ -443,8 +459,10 @@ mod tests {
             assert!(p.contains(&format!("<section class=\"case\" id=\"case-{i}\">")));
         }
         for item in ["points", "gen", "gt"] {
-            assert_eq!(p.matches(&format!("data-item=\"{item}\"")).count(), 3);
+            assert_eq!(p.matches(&format!("<canvas width=\"280\" height=\"280\" data-item=\"{item}\"")).count(), 3);
         }
+        // Every case here has a ground truth: its generated view can flip to it.
+        assert_eq!(p.matches("<button type=\"button\" class=\"flip\"").count(), 3);
     }
 
     #[test]
@@ -484,6 +502,17 @@ mod tests {
         assert_eq!(script_json("{\"a\":\"</script>\"}"), "{\"a\":\"\\u003c/script>\"}");
         let v: serde_json::Value = serde_json::from_str(&script_json("{\"a\":\"</script>\"}")).unwrap();
         assert_eq!(v["a"], "</script>");
+    }
+
+    #[test]
+    fn the_vendored_three_is_safe_inline_and_licensed() {
+        // Inline in a <script>: nothing may end it or open an HTML comment (script data's escapes).
+        let lower = THREE_JS.to_ascii_lowercase();
+        assert!(!lower.contains("</script") && !lower.contains("<!--") && !lower.contains("<script"));
+        // The MIT licence travels with the copy (the page).
+        let licence = include_str!("vendor/three/LICENSE");
+        assert!(THREE_JS.starts_with("/*! three.js ") && THREE_JS.contains(licence.trim_end()));
+        assert!(THREE_JS.contains("OrbitControls") && THREE_JS.contains("WebGLRenderer"));
     }
 
     #[test]

@@ -1,21 +1,41 @@
-// The 3D views of the tssr report: for every `section.case`, its scene (a `script.scene` JSON block,
-// the format in report/scene.rs) drawn in three canvases (input points | generated | ground truth)
-// that share one orbit camera: drag to orbit, wheel to zoom, double-click to reset. Flat shading like
-// the PNG sheets (key + fill light, faces seen from the back in red), the wireframe of the visible
-// faces, edges of more than two faces (non-manifold) in orange and edges of one face (open) in violet.
+// The 3D views of the tssr report, drawn with three.js (report/vendor/three/: the page's script before
+// this one defines the global THREE). For every `section.case`, its scene (a `script.scene` JSON
+// block, the format in report/scene.rs) in three canvases (input points | generated | ground truth)
+// that share one camera and one OrbitControls: drag to orbit, right- or Shift-drag to pan, the wheel
+// zooms once a view was clicked (or with Ctrl held, a trackpad's pinch), double-click resets. The
+// generated view's ⇄ button shows the ground truth in its place and back (a blink comparison).
 //
-// One WebGL context draws every view in turn into an offscreen canvas that is copied into the view's
-// 2D canvas (a page of 100 cases would need 300 contexts; browsers allow about 16). Without WebGL a
-// renderer in plain script takes over (a z-buffer rasteriser for meshes, sorted discs for points). Views are drawn in idle frames, the visible ones
-// first. The page's settings also come from the URL's hash (`#wire=0&back=0&marks=0&open=0&png=1`,
-// `renderer=2d`); `#selftest` draws everything at once and writes what it saw into the DOM
-// (`data-viewer`, `data-renderer`, `data-views`, `data-blank-views`, `data-hscroll`,
-// `data-interaction`, each canvas's `data-ink` and `data-rect`) for scripts/test-report.sh. Always: `data-script-ms` (when the script
-// started, from the start of navigation) and `data-ready-ms` (when every view was first drawn).
+// Drawn as the PNG sheets are (crates/mesh/src/render/raster.rs): flat Lambert shading under the same
+// lights (turning with the camera) and colours, faces seen from their back in red (a second mesh,
+// BackSide), the wireframe of the visible faces (line segments over faces pushed back by a polygon
+// offset, so hidden lines are hidden), edges of more than two faces (non-manifold) in orange, edges
+// of one face (open) in violet.
+//
+// One WebGL context for the page (browsers allow about 16; 100 cases have 300 views): one
+// WebGLRenderer draws each view in turn into its own offscreen canvas, copied into the view's 2D
+// canvas. A case is drawn when it comes within a screen of the viewport (and again after a change),
+// the visible ones first, in frames of at most ~25 ms; a case never scrolled to costs nothing (its
+// JSON is not even parsed). Without WebGL2, or when drawing fails, the page shows the PNG sheets
+// instead (`html.no-webgl`, page.css).
+//
+// The URL's hash sets the switches (`#wire=0&back=0&marks=0&open=0&png=1`) and `webgl=0` acts as if
+// there were no WebGL. `#selftest` scrolls to every case, draws it, and writes what it saw into the
+// DOM for scripts/test-report.py: `data-viewer`, `data-renderer`, `data-views`, `data-unreached`,
+// `data-blank-views`, `data-hscroll`, `data-interaction`, each canvas's `data-ink` and `data-rect`,
+// each PNG sheet's `data-rect`. Always: `data-drawn-cases`, and `data-script-ms`,
+// `data-first-view-ms`, `data-ready-ms` (from the start of navigation: this script starts, the first
+// case's views are drawn, every view near the viewport is drawn, the first time there is one), also
+// performance marks `tssr-viewer-start`, `tssr-first-view`, `tssr-views-ready`.
 (function () {
   'use strict';
   var root = document.documentElement;
-  root.setAttribute('data-script-ms', String(Math.round(performance.now())));
+  // Once: a performance mark and the time as a root attribute.
+  function stamp(mark, attr) {
+    if (root.hasAttribute(attr)) return;
+    performance.mark(mark);
+    root.setAttribute(attr, String(Math.round(performance.now())));
+  }
+  stamp('tssr-viewer-start', 'data-script-ms');
   var errors = [];
   function note(msg) {
     errors.push(String(msg));
@@ -32,19 +52,22 @@
   var selftest = 'selftest' in hash;
   var opts = { wire: hash.wire !== '0', back: hash.back !== '0', marks: hash.marks !== '0', open: hash.open !== '0', png: hash.png === '1' };
 
-  // Colours (sRGB, as the PNG renderer's) and lights (camera frame: x right, y up, z towards the viewer).
+  // Colours (sRGB) and lights as the PNG renderer's: ambient, a sky part for faces turned to the
+  // camera's up, key and fill (directions in the camera's frame: x right, y up, z towards the viewer).
   var BG = [238, 238, 236], FRONT = [176, 192, 214], BACK = [222, 84, 72], LINE = [30, 34, 44];
   var POINT = [40, 138, 180], POINT_FAR = [160, 200, 214], MARK = [245, 160, 30], OPEN = [130, 70, 220], TEXT = [90, 96, 110];
-  var KEY = unit([-0.7, 0.8, 0.6]), FILL = unit([0.8, -0.15, 0.45]);
-  var HALF_FOV = 20 * Math.PI / 180, FRAME_FILL = 0.9, SIDE = 280;
-  function lin(c) { return c.map(function (x) { return Math.pow(x / 255, 2.2); }); }
-  function srgb(c) { return c.map(function (x) { return Math.round(255 * Math.pow(Math.min(Math.max(x, 0), 1), 1 / 2.2)); }); }
+  var AMBIENT = 0.12, SKY = 0.08;
+  var LIGHTS = [{ dir: [-0.7, 0.8, 0.6], strength: 0.85 }, { dir: [0.8, -0.15, 0.45], strength: 0.22 }];
+  var HALF_FOV = 20, FRAME_FILL = 0.9, SIDE = 280, WIRE_OPACITY = 0.8;
   function css(c) { return 'rgb(' + c[0] + ',' + c[1] + ',' + c[2] + ')'; }
-  function unit(v) { var l = Math.hypot(v[0], v[1], v[2]) || 1; return [v[0] / l, v[1] / l, v[2] / l]; }
-  function dot(a, b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-  function cross(a, b) { return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]; }
+  // A colour in three's linear working space.
+  function colour(c) { return new THREE.Color().setRGB(c[0] / 255, c[1] / 255, c[2] / 255, THREE.SRGBColorSpace); }
+  // The PNG renderer's light on a unit normal in the camera's frame (three.js's Lambert computes the
+  // same for the meshes: every light strength is given to it × π, its Lambert term being albedo / π).
+  var lightDirs = LIGHTS.map(function (l) { return new THREE.Vector3().fromArray(l.dir).normalize(); });
   function light(n) {
-    return 0.12 + 0.08 * (0.5 + 0.5 * n[1]) + 0.85 * Math.max(dot(n, KEY), 0) + 0.22 * Math.max(dot(n, FILL), 0);
+    return LIGHTS.reduce(function (sum, l, i) { return sum + l.strength * Math.max(n.dot(lightDirs[i]), 0); },
+      AMBIENT + SKY * (0.5 + 0.5 * n.y));
   }
 
   // --- Scene data -------------------------------------------------------------------------------
@@ -75,427 +98,268 @@
     for (var i = 0; i < b.length; i++) out[i] = (b[i] > 127 ? b[i] - 256 : b[i]) / 127;
     return out;
   }
-  // Per face corner k, the kind of the edge opposite it: 0 two faces, 1 more (non-manifold), 2 one (open).
-  function edgeKinds(f, nf, nv) {
-    var faces = new Map(), out = new Uint8Array(3 * nf);
-    function key(a, b) { return a < b ? a * nv + b : b * nv + a; }
-    for (var pass = 0; pass < 2; pass++) {
-      for (var i = 0; i < nf; i++) {
-        for (var k = 0; k < 3; k++) {
-          var a = f[3 * i + k], b = f[3 * i + (k + 1) % 3];
-          if (a === b) continue;
-          var e = key(a, b);
-          if (pass === 0) faces.set(e, (faces.get(e) || 0) + 1);
-          else out[3 * i + (k + 2) % 3] = faces.get(e) > 2 ? 1 : faces.get(e) === 1 ? 2 : 0;
-        }
+  // The edges of the faces `f` as vertex pairs: every one (the wireframe), those of more than two
+  // faces (non-manifold) and those of one face (open). (The key a·nv + b is exact below 2^26 vertices.)
+  function edges(f, nv) {
+    var faces = new Map();
+    for (var i = 0; i < f.length; i += 3) {
+      for (var k = 0; k < 3; k++) {
+        var a = f[i + k], b = f[i + (k + 1) % 3];
+        if (a === b) continue;
+        var key = a < b ? a * nv + b : b * nv + a;
+        faces.set(key, (faces.get(key) || 0) + 1);
       }
     }
+    var out = { all: [], multi: [], open: [] };
+    faces.forEach(function (n, key) {
+      var a = Math.floor(key / nv), b = key % nv;
+      out.all.push(a, b);
+      if (n > 2) out.multi.push(a, b);
+      else if (n === 1) out.open.push(a, b);
+    });
     return out;
   }
-  // The item a view shows, decoded once: {kind: 'points'|'mesh', ...} or {empty: 'text'}.
-  function item(c, which) {
-    if (c.items[which]) return c.items[which];
-    var s = c.scene, it;
-    if (which === 'points') {
-      var p = s.points;
-      it = p && p.n > 0 ? { kind: 'points', pos: coords(p.p, s), nrm: p.nrm ? signed(p.nrm) : null, n: p.n } : { empty: 'no points' };
-    } else {
-      var m = s[which];
-      if (!m) it = { empty: which === 'gt' ? 'no ground truth' : 'no output' };
-      else if (!m.nf) it = { empty: which === 'gen' ? 'empty output' : 'empty mesh' };
-      else {
-        var f = indices(m.f, m.iw, m.nv);
-        it = { kind: 'mesh', v: coords(m.p, s), f: f, nf: m.nf, edges: edgeKinds(f, m.nf, m.nv) };
-      }
-    }
-    c.items[which] = it;
-    return it;
-  }
 
-  // --- Camera -----------------------------------------------------------------------------------
-  // The PNG renderer's framing: the scene's sphere fills 90% of the half view at zoom 1.
-  function camera(c, w, h) {
-    var s = c.scene, az = c.az * Math.PI / 180, el = c.el * Math.PI / 180;
-    var toEye = [Math.cos(el) * Math.cos(az), Math.cos(el) * Math.sin(az), Math.sin(el)];
-    var t = FRAME_FILL * Math.tan(HALF_FOV);
-    var d = s.r * Math.sqrt(1 + 1 / (t * t)) * c.zoom;
-    var eye = [s.c[0] + toEye[0] * d, s.c[1] + toEye[1] * d, s.c[2] + toEye[2] * d];
-    var fwd = [-toEye[0], -toEye[1], -toEye[2]];
-    var right = unit(cross(fwd, [0, 0, 1])), up = cross(right, fwd);
-    var near = Math.max(d - 1.5 * s.r, 0.01 * s.r), far = d + 1.5 * s.r;
-    return { eye: eye, right: right, up: up, back: toEye, near: near, far: far, d: d, r: s.r, w: w, h: h,
-      focal: 0.5 * Math.min(w, h) / Math.tan(HALF_FOV) };
-  }
-  // World → camera frame (x right, y up, z towards the viewer).
-  function toCam(cam, x, y, z) {
-    var p = [x - cam.eye[0], y - cam.eye[1], z - cam.eye[2]];
-    return [dot(p, cam.right), dot(p, cam.up), dot(p, cam.back)];
-  }
-  function viewMatrix(cam) {
-    var r = cam.right, u = cam.up, b = cam.back, e = cam.eye;
-    return new Float32Array([r[0], u[0], b[0], 0, r[1], u[1], b[1], 0, r[2], u[2], b[2], 0,
-      -dot(r, e), -dot(u, e), -dot(b, e), 1]);
-  }
-  function projMatrix(cam) {
-    var sx = 2 * cam.focal / cam.w, sy = 2 * cam.focal / cam.h, n = cam.near, f = cam.far;
-    return new Float32Array([sx, 0, 0, 0, 0, sy, 0, 0, 0, 0, (f + n) / (n - f), -1, 0, 0, 2 * f * n / (n - f), 0]);
-  }
-  function pointSize(cam, n) {
-    var side = Math.min(cam.w, cam.h);
-    return 2 * Math.min(Math.max(0.3 * side / Math.sqrt(Math.max(n, 1)), 0.9), 4) * Math.max(side / 512, 1);
-  }
-
-  // --- WebGL renderer ---------------------------------------------------------------------------
-  var SHADE = 'vec3 shade(vec3 n, vec3 base) {' +
-    ' float i = 0.12 + 0.08 * (0.5 + 0.5 * n.y) + 0.85 * max(dot(n, normalize(vec3(-0.7, 0.8, 0.6))), 0.0)' +
-    ' + 0.22 * max(dot(n, normalize(vec3(0.8, -0.15, 0.45))), 0.0); return base * i; }\n';
-  // A face's corners carry its barycentric coordinates (edge k is where bary[k] = 0) and the kinds
-  // of its three edges (aEdge[k]: 1 non-manifold, 2 open).
-  var MESH_VS = 'attribute vec3 aPos; attribute vec3 aBary; attribute vec3 aEdge;\n' +
-    'uniform mat4 uView; uniform mat4 uProj; varying vec3 vEye; varying vec3 vBary; varying vec3 vEdge;\n' +
-    'void main() { vec4 e = uView * vec4(aPos, 1.0); vEye = e.xyz; vBary = aBary; vEdge = aEdge; gl_Position = uProj * e; }\n';
-  var MESH_FS = '#extension GL_OES_standard_derivatives : enable\nprecision highp float;\n' +
-    'varying vec3 vEye; varying vec3 vBary; varying vec3 vEdge;\n' +
-    'uniform vec3 uFront; uniform vec3 uBack; uniform vec3 uLine; uniform vec3 uMark; uniform vec3 uOpen; uniform vec4 uFlags; uniform float uLineW;\n' +
-    SHADE +
-    'void main() {\n' +
-    '  vec3 n = normalize(cross(dFdx(vEye), dFdy(vEye)));\n' +
-    '  if (dot(n, vEye) > 0.0) n = -n;\n' +
-    '  vec3 c = shade(n, (gl_FrontFacing || uFlags.y < 0.5) ? uFront : uBack);\n' +
-    '  vec3 d = fwidth(vBary) * uLineW;\n' +
-    '  if (uFlags.x > 0.5) {\n' +
-    '    vec3 a = smoothstep(d * 0.5, d, vBary);\n' +
-    '    c = mix(uLine, c, mix(0.2, 1.0, min(min(a.x, a.y), a.z)));\n' +
-    '  }\n' +
-    '  vec3 near = 1.0 - smoothstep(d * 1.5, d * 2.5, vBary);\n' +
-    '  vec3 nm = near * step(0.5, vEdge) * step(vEdge, vec3(1.5)) * uFlags.z;\n' +
-    '  vec3 op = near * step(1.5, vEdge) * uFlags.w;\n' +
-    '  c = mix(c, uMark, max(max(nm.x, nm.y), nm.z));\n' +
-    '  c = mix(c, uOpen, max(max(op.x, op.y), op.z));\n' +
-    '  gl_FragColor = vec4(pow(c, vec3(1.0 / 2.2)), 1.0);\n' +
-    '}\n';
-  var POINT_VS = 'attribute vec3 aPos; attribute vec3 aNrm;\n' +
-    'uniform mat4 uView; uniform mat4 uProj; uniform mat3 uRot; uniform float uSize; uniform float uHasN;\n' +
-    'uniform vec3 uBase; uniform vec3 uFar; uniform vec3 uBg; uniform vec2 uDepth; varying vec3 vCol;\n' +
-    SHADE +
-    'void main() {\n' +
-    '  vec4 e = uView * vec4(aPos, 1.0); gl_Position = uProj * e; gl_PointSize = uSize;\n' +
-    '  float t = clamp((-e.z - uDepth.x) / uDepth.y, 0.0, 1.0); vCol = mix(uBase, uFar, t);\n' +
-    '  if (uHasN > 0.5 && dot(aNrm, aNrm) > 1e-6) {\n' +
-    '    vec3 n = normalize(uRot * aNrm);\n' +
-    '    if (dot(n, e.xyz) < 0.0) vCol = shade(n, uBase);\n' +
-    '    else { vCol = mix(shade(-n, uBase), uBg, 0.7); gl_PointSize = 0.7 * uSize; }\n' +
-    '  }\n' +
-    '}\n';
-  var POINT_FS = 'precision mediump float; varying vec3 vCol;\n' +
-    'void main() { vec2 d = gl_PointCoord - 0.5; if (dot(d, d) > 0.25) discard; gl_FragColor = vec4(pow(vCol, vec3(1.0 / 2.2)), 1.0); }\n';
-
-  function webgl() {
+  // --- three.js ---------------------------------------------------------------------------------
+  // The renderer and what every view shares, or null without WebGL2 (three.js needs it).
+  var three = null;
+  function startThree() {
+    if (typeof THREE === 'undefined') throw new Error('three.js did not load');
     var canvas = document.createElement('canvas');
-    var gl = canvas.getContext('webgl', { antialias: true, preserveDrawingBuffer: true, alpha: false });
-    if (!gl || !gl.getExtension('OES_standard_derivatives')) return null;
-    function program(vs, fs) {
-      var p = gl.createProgram();
-      [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]].forEach(function (x) {
-        var s = gl.createShader(x[0]);
-        gl.shaderSource(s, x[1]);
-        gl.compileShader(s);
-        if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new Error('shader: ' + gl.getShaderInfoLog(s));
-        gl.attachShader(p, s);
-      });
-      gl.linkProgram(p);
-      if (!gl.getProgramParameter(p, gl.LINK_STATUS)) throw new Error('program: ' + gl.getProgramInfoLog(p));
-      var u = {}, a = {};
-      for (var i = 0; i < gl.getProgramParameter(p, gl.ACTIVE_UNIFORMS); i++) {
-        var name = gl.getActiveUniform(p, i).name;
-        u[name] = gl.getUniformLocation(p, name);
-      }
-      for (var j = 0; j < gl.getProgramParameter(p, gl.ACTIVE_ATTRIBUTES); j++) {
-        var an = gl.getActiveAttrib(p, j).name;
-        a[an] = gl.getAttribLocation(p, an);
-      }
-      return { p: p, u: u, a: a };
-    }
-    var mesh = program(MESH_VS, MESH_FS), points = program(POINT_VS, POINT_FS);
-    function buffer(data) {
-      var b = gl.createBuffer();
-      gl.bindBuffer(gl.ARRAY_BUFFER, b);
-      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
-      return b;
-    }
-    // Buffers are made on an item's first draw: a triangle soup (a face's own corners carry its
-    // barycentric coordinates for the wireframe and its mark).
-    function upload(it) {
-      if (it.gl) return it.gl;
-      if (it.kind === 'points') {
-        it.gl = { pos: buffer(it.pos), nrm: buffer(it.nrm || new Float32Array(it.pos.length)), count: it.n };
-        return it.gl;
-      }
-      var n = it.nf, pos = new Float32Array(9 * n), bary = new Float32Array(9 * n), edge = new Float32Array(9 * n);
-      for (var f = 0; f < n; f++) {
-        for (var k = 0; k < 3; k++) {
-          var vi = it.f[3 * f + k], o = 9 * f + 3 * k;
-          pos[o] = it.v[3 * vi]; pos[o + 1] = it.v[3 * vi + 1]; pos[o + 2] = it.v[3 * vi + 2];
-          bary[o + k] = 1;
-          for (var j = 0; j < 3; j++) edge[o + j] = it.edges[3 * f + j];
-        }
-      }
-      it.gl = { pos: buffer(pos), bary: buffer(bary), edge: buffer(edge), count: 3 * n };
-      return it.gl;
-    }
-    function attrib(prog, name, buf, size) {
-      var loc = prog.a[name];
-      if (loc === undefined || loc < 0) return;
-      gl.bindBuffer(gl.ARRAY_BUFFER, buf);
-      gl.enableVertexAttribArray(loc);
-      gl.vertexAttribPointer(loc, size, gl.FLOAT, false, 0, 0);
-    }
-    function done(prog) {
-      for (var name in prog.a) if (prog.a[name] >= 0) gl.disableVertexAttribArray(prog.a[name]);
-    }
-    return {
-      name: 'webgl',
-      canvas: canvas,
-      lost: function () { return gl.isContextLost(); },
-      draw: function (it, cam) {
-        if (canvas.width !== cam.w || canvas.height !== cam.h) { canvas.width = cam.w; canvas.height = cam.h; }
-        gl.viewport(0, 0, cam.w, cam.h);
-        gl.clearColor(BG[0] / 255, BG[1] / 255, BG[2] / 255, 1);
-        gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-        gl.enable(gl.DEPTH_TEST);
-        var b = upload(it), view = viewMatrix(cam), proj = projMatrix(cam);
-        if (it.kind === 'mesh') {
-          gl.useProgram(mesh.p);
-          gl.uniformMatrix4fv(mesh.u.uView, false, view);
-          gl.uniformMatrix4fv(mesh.u.uProj, false, proj);
-          gl.uniform3fv(mesh.u.uFront, lin(FRONT));
-          gl.uniform3fv(mesh.u.uBack, lin(BACK));
-          gl.uniform3fv(mesh.u.uLine, lin(LINE));
-          gl.uniform3fv(mesh.u.uMark, lin(MARK));
-          gl.uniform3fv(mesh.u.uOpen, lin(OPEN));
-          gl.uniform4f(mesh.u.uFlags, opts.wire ? 1 : 0, opts.back ? 1 : 0, opts.marks ? 1 : 0, opts.open ? 1 : 0);
-          gl.uniform1f(mesh.u.uLineW, Math.max(1, cam.w / 400));
-          attrib(mesh, 'aPos', b.pos, 3);
-          attrib(mesh, 'aBary', b.bary, 3);
-          attrib(mesh, 'aEdge', b.edge, 3);
-          // Front faces first, then back faces pushed a little away: where a face and its flipped
-          // copy coincide, the front one shows (the orange edges tell of the copy).
-          gl.enable(gl.CULL_FACE);
-          gl.cullFace(gl.BACK);
-          gl.drawArrays(gl.TRIANGLES, 0, b.count);
-          gl.cullFace(gl.FRONT);
-          gl.enable(gl.POLYGON_OFFSET_FILL);
-          gl.polygonOffset(1, 1);
-          gl.drawArrays(gl.TRIANGLES, 0, b.count);
-          gl.disable(gl.POLYGON_OFFSET_FILL);
-          gl.disable(gl.CULL_FACE);
-          done(mesh);
-        } else {
-          gl.useProgram(points.p);
-          gl.uniformMatrix4fv(points.u.uView, false, view);
-          gl.uniformMatrix4fv(points.u.uProj, false, proj);
-          var r = cam.right, u = cam.up, k = cam.back;
-          gl.uniformMatrix3fv(points.u.uRot, false, new Float32Array([r[0], u[0], k[0], r[1], u[1], k[1], r[2], u[2], k[2]]));
-          gl.uniform1f(points.u.uSize, pointSize(cam, it.n));
-          gl.uniform1f(points.u.uHasN, it.nrm ? 1 : 0);
-          gl.uniform3fv(points.u.uBase, lin(POINT));
-          gl.uniform3fv(points.u.uFar, lin(POINT_FAR));
-          gl.uniform3fv(points.u.uBg, lin(BG));
-          gl.uniform2f(points.u.uDepth, Math.max(cam.d - cam.r, 0), Math.max(2 * cam.r, 1e-12));
-          attrib(points, 'aPos', b.pos, 3);
-          attrib(points, 'aNrm', b.nrm, 3);
-          gl.drawArrays(gl.POINTS, 0, b.count);
-          done(points);
-        }
-        var err = gl.getError();
-        if (err !== gl.NO_ERROR && err !== gl.CONTEXT_LOST_WEBGL) throw new Error('WebGL error ' + err);
-      }
-    };
-  }
-
-  // --- 2D-canvas renderer (no WebGL) ----------------------------------------------------------------
-  function canvas2d() {
-    // Every draw is copied out (a read-back): a CPU canvas from the start, so it never switches.
-    var canvas = document.createElement('canvas'), g = canvas.getContext('2d', { willReadFrequently: true });
-    return {
-      name: '2d',
-      canvas: canvas,
-      lost: function () { return false; },
-      draw: function (it, cam) {
-        if (canvas.width !== cam.w || canvas.height !== cam.h) { canvas.width = cam.w; canvas.height = cam.h; }
-        g.fillStyle = css(BG);
-        g.fillRect(0, 0, cam.w, cam.h);
-        var cx = cam.w / 2, cy = cam.h / 2, f = cam.focal;
-        if (it.kind === 'points') {
-          var order = [], P = [], bg = lin(BG), near = Math.max(cam.d - cam.r, 0), span = Math.max(2 * cam.r, 1e-12);
-          for (var i = 0; i < it.n; i++) {
-            var q = toCam(cam, it.pos[3 * i], it.pos[3 * i + 1], it.pos[3 * i + 2]);
-            if (q[2] >= -1e-9) continue;
-            P[i] = q;
-            order.push(i);
-          }
-          order.sort(function (a, b) { return P[a][2] - P[b][2]; });
-          var size = pointSize(cam, it.n);
-          order.forEach(function (i) {
-            var q = P[i], s = size, col;
-            var t = Math.min(Math.max((-q[2] - near) / span, 0), 1);
-            col = srgb(lin(POINT).map(function (x, k) { return x + (lin(POINT_FAR)[k] - x) * t; }));
-            if (it.nrm) {
-              var w = [it.nrm[3 * i], it.nrm[3 * i + 1], it.nrm[3 * i + 2]];
-              if (dot(w, w) > 1e-6) {
-                var n = unit([dot(w, cam.right), dot(w, cam.up), dot(w, cam.back)]);
-                if (dot(n, q) < 0) col = srgb(lin(POINT).map(function (x) { return x * light(n); }));
-                else {
-                  var m = [-n[0], -n[1], -n[2]];
-                  col = srgb(lin(POINT).map(function (x, k) { return 0.3 * x * light(m) + 0.7 * bg[k]; }));
-                  s *= 0.7;
-                }
-              }
-            }
-            g.fillStyle = css(col);
-            g.beginPath();
-            g.arc(cx + f * q[0] / -q[2], cy - f * q[1] / -q[2], s / 2, 0, 2 * Math.PI);
-            g.fill();
-          });
-          return;
-        }
-        rasterise(it, cam);
-      }
-    };
-    // Meshes: a z-buffer rasteriser into an ImageData (exact occlusion, like WebGL; one sample a
-    // pixel): flat colour per face, the wireframe and the marked edges by the pixel's distance to
-    // the face's edges.
-    function rasterise(it, cam) {
-      var w = cam.w, h = cam.h, img = g.createImageData(w, h), px = img.data, depth = new Float32Array(w * h);
-      for (var i = 0; i < w * h; i++) { px[4 * i] = BG[0]; px[4 * i + 1] = BG[1]; px[4 * i + 2] = BG[2]; px[4 * i + 3] = 255; }
-      var nv = it.v.length / 3, E = [], S = new Float64Array(3 * nv), f = cam.focal;
-      for (var v = 0; v < nv; v++) {
-        var q = toCam(cam, it.v[3 * v], it.v[3 * v + 1], it.v[3 * v + 2]);
-        E.push(q);
-        S[3 * v] = w / 2 + f * q[0] / -q[2];
-        S[3 * v + 1] = h / 2 - f * q[1] / -q[2];
-        S[3 * v + 2] = -1 / q[2];
-      }
-      var front = lin(FRONT), back = lin(BACK), line = LINE, mark = MARK, open = OPEN;
-      for (var fi = 0; fi < it.nf; fi++) {
-        var ia = it.f[3 * fi], ib = it.f[3 * fi + 1], ic = it.f[3 * fi + 2];
-        var a = E[ia], b = E[ib], c = E[ic];
-        if (a[2] > -cam.near || b[2] > -cam.near || c[2] > -cam.near) continue;
-        var n = cross([b[0] - a[0], b[1] - a[1], b[2] - a[2]], [c[0] - a[0], c[1] - a[1], c[2] - a[2]]);
-        if (dot(n, n) === 0) continue;
-        var isFront = dot(n, a) < 0;
-        n = unit(isFront ? n : [-n[0], -n[1], -n[2]]);
-        var col = srgb((isFront || !opts.back ? front : back).map(function (x) { return x * light(n); }));
-        var x0 = S[3 * ia], y0 = S[3 * ia + 1], x1 = S[3 * ib], y1 = S[3 * ib + 1], x2 = S[3 * ic], y2 = S[3 * ic + 1];
-        var area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
-        if (!(Math.abs(area) > 1e-9)) continue;
-        // Pixel distance to edge k (opposite corner k) is its barycentric weight · |area| / length.
-        var L = [Math.hypot(x2 - x1, y2 - y1), Math.hypot(x0 - x2, y0 - y2), Math.hypot(x1 - x0, y1 - y0)];
-        var kinds = [it.edges[3 * fi], it.edges[3 * fi + 1], it.edges[3 * fi + 2]];
-        var z0 = S[3 * ia + 2], z1 = S[3 * ib + 2], z2 = S[3 * ic + 2];
-        // A back face over its flipped copy loses the tie (as in WebGL's two passes).
-        var bias = isFront ? 1 : 1 - 1e-5;
-        var xmin = Math.max(0, Math.floor(Math.min(x0, x1, x2))), xmax = Math.min(w - 1, Math.ceil(Math.max(x0, x1, x2)));
-        var ymin = Math.max(0, Math.floor(Math.min(y0, y1, y2))), ymax = Math.min(h - 1, Math.ceil(Math.max(y0, y1, y2)));
-        for (var y = ymin; y <= ymax; y++) {
-          var py = y + 0.5;
-          for (var x = xmin; x <= xmax; x++) {
-            var pxx = x + 0.5;
-            var w0 = ((x1 - pxx) * (y2 - py) - (x2 - pxx) * (y1 - py)) / area;
-            var w1 = ((x2 - pxx) * (y0 - py) - (x0 - pxx) * (y2 - py)) / area;
-            var w2 = 1 - w0 - w1;
-            if (w0 < 0 || w1 < 0 || w2 < 0) continue;
-            var k = y * w + x, iz = (w0 * z0 + w1 * z1 + w2 * z2) * bias;
-            if (iz <= depth[k]) continue;
-            depth[k] = iz;
-            var d = [w0 * Math.abs(area) / L[0], w1 * Math.abs(area) / L[1], w2 * Math.abs(area) / L[2]];
-            var out = col, t = 0;
-            if (opts.wire) t = 0.8 * Math.min(Math.max(1.5 - Math.min(d[0], d[1], d[2]), 0), 1);
-            for (var e = 0; e < 3; e++) {
-              if (d[e] < 2.5 && ((kinds[e] === 1 && opts.marks) || (kinds[e] === 2 && opts.open))) { out = kinds[e] === 1 ? mark : open; t = 0; }
-            }
-            px[4 * k] = out[0] + (line[0] - out[0]) * t;
-            px[4 * k + 1] = out[1] + (line[1] - out[1]) * t;
-            px[4 * k + 2] = out[2] + (line[2] - out[2]) * t;
-          }
-        }
-      }
-      g.putImageData(img, 0, 0);
-    }
-  }
-
-  // --- Views ------------------------------------------------------------------------------------
-  var renderer = null;
-  function pickRenderer() {
-    if (hash.renderer !== '2d') {
-      try { renderer = webgl(); } catch (e) { note(e.message); renderer = null; }
-    }
-    if (!renderer) renderer = canvas2d();
-    root.setAttribute('data-renderer', renderer.name);
-  }
-
-  var cases = [];
-  function drawCase(c) {
-    c.stale = false;
-    c.views.forEach(function (view) {
-      var canvas = view.canvas, dpr = window.devicePixelRatio || 1;
-      var w = Math.round(SIDE * dpr), h = Math.round(SIDE * dpr);
-      if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
-      var g = view.ctx, it = item(c, view.which);
-      if (it.empty) {
-        g.fillStyle = css(BG);
-        g.fillRect(0, 0, w, h);
-        g.fillStyle = css(it.empty === 'empty output' ? BACK : TEXT);
-        g.font = Math.round(15 * dpr) + 'px sans-serif';
-        g.textAlign = 'center';
-        g.textBaseline = 'middle';
-        g.fillText(it.empty, w / 2, h / 2);
-        return;
-      }
-      renderer.draw(it, camera(c, w, h));
-      g.drawImage(renderer.canvas, 0, 0);
+    // The context is asked for here rather than by three.js, which logs an error where there is none.
+    var context = hash.webgl === '0' ? null : canvas.getContext('webgl2', { antialias: true, alpha: false, preserveDrawingBuffer: true });
+    if (!context) return null;
+    canvas.addEventListener('webglcontextlost', function () {
+      note('WebGL context lost');
+      fallback();
     });
+    var renderer = new THREE.WebGLRenderer({ canvas: canvas, context: context });
+    renderer.setClearColor(colour(BG));
+    // The lights turn with the camera: children of a rig given the camera's rotation before a draw.
+    var rig = new THREE.Object3D();
+    var sky = new THREE.HemisphereLight(0xffffff, 0x000000, Math.PI * SKY);
+    sky.position.set(0, 1, 0);
+    rig.add(new THREE.AmbientLight(0xffffff, Math.PI * AMBIENT), sky);
+    LIGHTS.forEach(function (l) {
+      var d = new THREE.DirectionalLight(0xffffff, Math.PI * l.strength);
+      d.position.fromArray(l.dir);
+      rig.add(d, d.target);
+    });
+    var scene = new THREE.Scene();
+    scene.add(rig);
+    // Faces are pushed back (the back ones further: where a face and its flipped copy coincide, the
+    // front one shows) so that the lines over them win the depth test.
+    function faces(c, side, offset) {
+      return new THREE.MeshLambertMaterial({ color: colour(c), side: side, flatShading: true, polygonOffset: true, polygonOffsetFactor: offset, polygonOffsetUnits: offset });
+    }
+    // The lines are drawn after the faces, the marked edges over the wireframe (renderOrder).
+    function lines(c, opacity) { return new THREE.LineBasicMaterial({ color: colour(c), transparent: true, opacity: opacity }); }
+    var materials = {
+      front: faces(FRONT, THREE.FrontSide, 1),
+      back: faces(BACK, THREE.BackSide, 2), // FRONT when the back faces are not marked (applyOpts)
+      wire: lines(LINE, WIRE_OPACITY),
+      multi: lines(MARK, 1),
+      open: lines(OPEN, 1),
+      points: new THREE.PointsMaterial({ vertexColors: true, sizeAttenuation: false, map: disc(), alphaTest: 0.5 })
+    };
+    return { renderer: renderer, scene: scene, rig: rig, materials: materials, side: 0 };
+  }
+  // Round points: a white disc the points' colours multiply.
+  function disc() {
+    var c = document.createElement('canvas'), g = c.getContext('2d');
+    c.width = c.height = 64;
+    g.fillStyle = '#fff';
+    g.beginPath();
+    g.arc(32, 32, 31, 0, 2 * Math.PI);
+    g.fill();
+    return new THREE.CanvasTexture(c);
+  }
+  function applyOpts() {
+    if (!three) return;
+    var m = three.materials;
+    m.back.color.copy(colour(opts.back ? BACK : FRONT));
+    m.wire.visible = opts.wire;
+    m.multi.visible = opts.marks;
+    m.open.visible = opts.open;
   }
 
-  var queued = false;
-  function visible(c) {
-    var r = c.section.getBoundingClientRect();
-    return r.bottom > -200 && r.top < window.innerHeight + 200;
-  }
-  function flush() {
-    queued = false;
-    var start = performance.now();
-    var todo = cases.filter(function (c) { return c.stale; });
-    todo.sort(function (a, b) { return (visible(b) ? 1 : 0) - (visible(a) ? 1 : 0); });
-    for (var i = 0; i < todo.length; i++) {
-      if (i > 0 && performance.now() - start > 25) { schedule(); return; }
-      safeDraw(todo[i]);
+  // The item a view shows, made on its first draw: {object, prepare} or {empty: 'text'}.
+  function item(c, which) {
+    if (!c.items[which]) {
+      var s = c.scene, m = s[which];
+      if (which === 'points') c.items[which] = s.points && s.points.n > 0 ? pointsItem(s) : { empty: 'no points' };
+      else if (!m) c.items[which] = { empty: which === 'gt' ? 'no ground truth' : 'no output' };
+      else if (!m.nf) c.items[which] = { empty: which === 'gen' ? 'empty output' : 'empty mesh' };
+      else c.items[which] = meshItem(s, m);
     }
-    ready();
+    return c.items[which];
   }
-  function ready() {
-    if (root.getAttribute('data-viewer') === null) root.setAttribute('data-ready-ms', String(Math.round(performance.now())));
-    root.setAttribute('data-viewer', errors.length ? 'error' : 'ready');
+  function meshItem(s, m) {
+    var M = three.materials, position = new THREE.BufferAttribute(coords(m.p, s), 3), f = indices(m.f, m.iw, m.nv);
+    var geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', position);
+    geometry.setIndex(new THREE.BufferAttribute(f, 1));
+    var group = new THREE.Group(), e = edges(f, m.nv);
+    group.add(new THREE.Mesh(geometry, M.front), new THREE.Mesh(geometry, M.back));
+    [[e.all, M.wire, 1], [e.multi, M.multi, 2], [e.open, M.open, 2]].forEach(function (x) {
+      if (!x[0].length) return;
+      var g = new THREE.BufferGeometry();
+      g.setAttribute('position', position);
+      g.setIndex(x[0]);
+      var segments = new THREE.LineSegments(g, x[1]);
+      segments.renderOrder = x[2];
+      group.add(segments);
+    });
+    return { object: group };
+  }
+  // Points take their colours from the view, as in the PNG sheets: lit by their normals (faded
+  // towards the background when seen from behind), or without normals lighter with depth.
+  function pointsItem(s) {
+    var p = s.points, n = p.n, pos = coords(p.p, s), nrm = p.nrm ? signed(p.nrm) : null;
+    var geometry = new THREE.BufferGeometry(), col = new THREE.BufferAttribute(new Float32Array(3 * n), 3);
+    geometry.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+    geometry.setAttribute('color', col);
+    var base = colour(POINT), far = colour(POINT_FAR), bg = colour(BG);
+    var v = new THREE.Vector3(), w = new THREE.Vector3(), rgb = new THREE.Color();
+    return {
+      object: new THREE.Points(geometry, three.materials.points),
+      prepare: function (c, side) {
+        var view = c.camera.matrixWorldInverse, r = s.r, d = c.camera.position.distanceTo(c.centre);
+        var near = Math.max(d - r, 0), span = Math.max(2 * r, 1e-12);
+        for (var i = 0; i < n; i++) {
+          v.fromArray(pos, 3 * i).applyMatrix4(view);
+          if (nrm && (nrm[3 * i] || nrm[3 * i + 1] || nrm[3 * i + 2])) {
+            w.fromArray(nrm, 3 * i).transformDirection(view);
+            if (w.dot(v) < 0) rgb.copy(base).multiplyScalar(light(w));
+            else rgb.copy(base).multiplyScalar(light(w.negate())).lerp(bg, 0.7);
+          } else {
+            rgb.copy(base).lerp(far, Math.min(Math.max((-v.z - near) / span, 0), 1));
+          }
+          col.setXYZ(i, rgb.r, rgb.g, rgb.b);
+        }
+        col.needsUpdate = true;
+        three.materials.points.size = 2 * Math.min(Math.max(0.3 * side / Math.sqrt(n), 0.9), 4) * Math.max(side / 512, 1);
+      }
+    };
+  }
+
+  // --- Cases ------------------------------------------------------------------------------------
+  var cases = [];
+  // A case's scene, camera and controls, made on its first draw.
+  function start(c) {
+    if (c.camera) return;
+    var s = c.scene = JSON.parse(c.block.textContent), el = c.viewsEl;
+    var centre = c.centre = new THREE.Vector3().fromArray(s.c);
+    var camera = c.camera = new THREE.PerspectiveCamera(2 * HALF_FOV, 1, 0.01, 1);
+    camera.up.set(0, 0, 1);
+    // The PNG sheets' view: azimuth −45°, elevation 25°, the scene's sphere filling 90% of the half view.
+    var t = FRAME_FILL * Math.tan(HALF_FOV * Math.PI / 180), d = s.r * Math.sqrt(1 + 1 / (t * t));
+    var azimuth = -45 * Math.PI / 180, elevation = 25 * Math.PI / 180;
+    camera.position.set(Math.cos(elevation) * Math.cos(azimuth), Math.cos(elevation) * Math.sin(azimuth), Math.sin(elevation))
+      .multiplyScalar(d).add(centre);
+    // The wheel zooms once the views were clicked (until the pointer leaves them) or with Ctrl (also
+    // a trackpad's pinch); otherwise it scrolls the page, so a long page scrolls over its views. A
+    // touch's pinch always zooms. These listeners come before the controls' own, so they run first.
+    var armed = false, controls;
+    el.addEventListener('pointerdown', function (e) {
+      armed = true;
+      controls.enableZoom = true;
+      e.preventDefault(); // no text selection while dragging
+    });
+    el.addEventListener('pointerleave', function () { armed = false; });
+    el.addEventListener('wheel', function (e) { controls.enableZoom = armed || e.ctrlKey; }, { passive: true });
+    el.addEventListener('dblclick', function () { controls.reset(); });
+    controls = c.controls = new THREE.OrbitControls(camera, el);
+    controls.target.copy(centre);
+    controls.minDistance = 0.15 * d;
+    controls.maxDistance = 6 * d;
+    controls.update();
+    controls.saveState();
+    controls.addEventListener('change', function () { redraw(c); });
+  }
+  // Near and far planes around the scene's sphere (a visible point lies within 28° of the view's
+  // axis, so deeper than 0.85 of its distance), and the lights turned with the camera.
+  function frame(c) {
+    var camera = c.camera, r = c.scene.r, d = camera.position.distanceTo(c.centre);
+    camera.near = Math.max(0.85 * (d - r), 0.01 * r);
+    camera.far = d + 1.5 * r;
+    camera.updateProjectionMatrix();
+    camera.updateMatrixWorld();
+    three.rig.quaternion.copy(camera.quaternion);
+  }
+  function drawView(c, view) {
+    var canvas = view.canvas, side = Math.round(SIDE * (window.devicePixelRatio || 1)), g = view.ctx;
+    if (canvas.width !== side || canvas.height !== side) { canvas.width = side; canvas.height = side; }
+    var it = item(c, view.which === 'gen' && c.flipped ? 'gt' : view.which);
+    if (it.empty) {
+      g.fillStyle = css(BG);
+      g.fillRect(0, 0, side, side);
+      g.fillStyle = css(it.empty === 'empty output' ? BACK : TEXT);
+      g.font = Math.round(15 * side / SIDE) + 'px sans-serif';
+      g.textAlign = 'center';
+      g.textBaseline = 'middle';
+      g.fillText(it.empty, side / 2, side / 2);
+      return;
+    }
+    if (three.side !== side) {
+      three.renderer.setSize(side, side, false);
+      three.side = side;
+    }
+    frame(c);
+    if (it.prepare) it.prepare(c, side);
+    three.scene.add(it.object);
+    three.renderer.render(three.scene, c.camera);
+    three.scene.remove(it.object);
+    g.drawImage(three.renderer.domElement, 0, 0);
+  }
+  function drawCase(c) {
+    start(c);
+    c.stale = false;
+    c.drawn = true;
+    c.views.forEach(function (view) { drawView(c, view); });
   }
   function safeDraw(c) {
     try {
-      if (renderer.lost()) throw new Error('WebGL context lost');
       drawCase(c);
+      stamp('tssr-first-view', 'data-first-view-ms');
     } catch (e) {
       note(c.section.id + ': ' + e.message);
-      if (renderer.name !== '2d') {
-        renderer = canvas2d();
-        root.setAttribute('data-renderer', renderer.name);
-        cases.forEach(function (x) { x.stale = true; });
-        schedule();
-      }
+      c.stale = false; // not again
     }
+  }
+
+  // No WebGL, or it went: the PNG sheets instead of the views.
+  function fallback() {
+    three = null;
+    root.classList.add('no-webgl');
+    root.setAttribute('data-renderer', 'none');
+  }
+
+  // --- Drawing in frames ------------------------------------------------------------------------
+  var queued = false;
+  function place(c) {
+    var r = c.section.getBoundingClientRect(), h = window.innerHeight;
+    return r.bottom > 0 && r.top < h ? 2 : r.bottom > -h && r.top < 2 * h ? 1 : 0; // visible, near, far
+  }
+  // Draw the stale cases near the viewport, visible ones first, for at most `budget` ms (0: all).
+  function flush(budget) {
+    queued = false;
+    var start = performance.now();
+    var todo = three ? cases.filter(function (c) { return c.stale && place(c) > 0; }) : [];
+    todo.sort(function (a, b) { return place(b) - place(a); });
+    for (var i = 0; i < todo.length && three; i++) {
+      if (budget && i > 0 && performance.now() - start > budget) { schedule(); return; }
+      safeDraw(todo[i]);
+    }
+    if (todo.length) stamp('tssr-views-ready', 'data-ready-ms');
+    root.setAttribute('data-drawn-cases', String(cases.filter(function (c) { return c.drawn; }).length));
+    root.setAttribute('data-viewer', errors.length ? 'error' : 'ready');
   }
   // The next frame, or a timer where frames do not come (a hidden tab, some headless runs).
   function schedule() {
     if (queued) return;
     queued = true;
-    var once = function () { if (queued) flush(); };
+    var once = function () { if (queued) flush(25); };
     requestAnimationFrame(once);
     setTimeout(once, 100);
   }
@@ -508,58 +372,40 @@
     schedule();
   }
 
-  function interact(c, canvas) {
-    var drag = null;
-    canvas.addEventListener('pointerdown', function (e) {
-      drag = { x: e.clientX, y: e.clientY };
-      c.active = canvas;
-      try { canvas.setPointerCapture(e.pointerId); } catch (err) { /* a synthetic or gone pointer */ }
-      e.preventDefault();
+  // The generated view's button: the ground truth in its place (caption and label too), and back.
+  function flipper(c, button) {
+    var gen = button.closest('figure'), gt = c.viewsEl.querySelector('canvas[data-item="gt"]');
+    var what = gen.querySelector('.what'), canvas = gen.querySelector('canvas');
+    if (!what || !gt) return;
+    var texts = [[what.textContent, canvas.getAttribute('aria-label')],
+      [gt.parentNode.querySelector('figcaption').textContent, gt.getAttribute('aria-label')]];
+    // Not a drag of the views, nor their double-click.
+    ['pointerdown', 'dblclick'].forEach(function (type) {
+      button.addEventListener(type, function (e) { e.stopPropagation(); });
     });
-    canvas.addEventListener('pointermove', function (e) {
-      if (!drag) return;
-      c.az -= 0.5 * (e.clientX - drag.x);
-      c.el = Math.min(Math.max(c.el + 0.5 * (e.clientY - drag.y), -89), 89);
-      drag = { x: e.clientX, y: e.clientY };
-      redraw(c);
-    });
-    function end() { drag = null; }
-    canvas.addEventListener('pointerup', end);
-    canvas.addEventListener('pointercancel', end);
-    canvas.addEventListener('pointerleave', function () { if (!drag && c.active === canvas) c.active = null; });
-    // The wheel zooms a view clicked since the pointer came over it (or with Ctrl, which is also a
-    // trackpad's pinch); otherwise it scrolls the page, so a long page scrolls over its views.
-    canvas.addEventListener('wheel', function (e) {
-      if (!e.ctrlKey && c.active !== canvas) return;
-      e.preventDefault();
-      var dy = e.deltaMode === 1 ? 16 * e.deltaY : e.deltaMode === 2 ? 400 * e.deltaY : e.deltaY;
-      c.zoom = Math.min(Math.max(c.zoom * Math.exp(0.0015 * dy), 0.15), 6);
-      redraw(c);
-    }, { passive: false });
-    canvas.addEventListener('dblclick', function () {
-      c.az = -45; c.el = 25; c.zoom = 1;
+    button.addEventListener('click', function () {
+      c.flipped = !c.flipped;
+      var t = texts[c.flipped ? 1 : 0];
+      what.textContent = t[0];
+      canvas.setAttribute('aria-label', t[1]);
+      button.setAttribute('aria-pressed', String(c.flipped));
+      button.textContent = c.flipped ? '⇄ generated' : '⇄ ground truth';
       redraw(c);
     });
   }
 
   function setup() {
     document.querySelectorAll('section.case').forEach(function (section) {
-      var block = section.querySelector('script.scene');
-      if (!block) return;
-      var c;
-      try {
-        c = { section: section, scene: JSON.parse(block.textContent), items: {}, views: [], az: -45, el: 25, zoom: 1, stale: true };
-      } catch (e) {
-        note(section.id + ': ' + e.message);
-        return;
-      }
-      section.querySelectorAll('canvas[data-item]').forEach(function (canvas) {
+      var block = section.querySelector('script.scene'), views = section.querySelector('.views');
+      if (!block || !views) return;
+      var c = { section: section, block: block, viewsEl: views, items: {}, views: [], stale: true, drawn: false, flipped: false };
+      views.querySelectorAll('canvas[data-item]').forEach(function (canvas) {
         // The self-test reads the pixels back many times; say so (Chromium warns otherwise).
         var g = canvas.getContext('2d', selftest ? { willReadFrequently: true } : undefined);
-        if (!g) return;
-        c.views.push({ canvas: canvas, ctx: g, which: canvas.getAttribute('data-item') });
-        interact(c, canvas);
+        if (g) c.views.push({ canvas: canvas, ctx: g, which: canvas.getAttribute('data-item') });
       });
+      var button = views.querySelector('button.flip');
+      if (button) flipper(c, button);
       cases.push(c);
     });
     root.setAttribute('data-views', String(cases.reduce(function (n, c) { return n + c.views.length; }, 0)));
@@ -571,41 +417,53 @@
       box.addEventListener('change', function () {
         opts[x[0]] = box.checked;
         if (x[0] === 'png') root.classList.toggle('show-png', box.checked);
-        else redrawAll();
+        else {
+          applyOpts();
+          redrawAll();
+        }
       });
     });
     root.classList.toggle('show-png', opts.png);
+    window.addEventListener('scroll', schedule, { passive: true });
+    window.addEventListener('resize', redrawAll);
   }
 
-  // What the self-test reads: ink (pixels off the background) and place of every view, whether the
-  // page scrolls sideways.
+  // --- Self-test --------------------------------------------------------------------------------
+  // Where an element is on the page, for the screenshot checks.
+  function rect(el) {
+    var r = el.getBoundingClientRect();
+    el.setAttribute('data-rect', [r.left + window.scrollX, r.top + window.scrollY, r.width, r.height].map(Math.round).join(','));
+  }
+  // What the self-test reads: ink (pixels off the background) and place of every view, the place of
+  // every PNG sheet, whether the page scrolls sideways.
   function report() {
     var blank = 0;
     cases.forEach(function (c) {
       c.views.forEach(function (view) {
-        var cv = view.canvas, d = view.ctx.getImageData(0, 0, cv.width, cv.height).data, ink = 0;
+        var cv = view.canvas;
+        rect(cv);
+        if (!three) return;
+        var d = view.ctx.getImageData(0, 0, cv.width, cv.height).data, ink = 0;
         for (var i = 0; i < d.length; i += 4) {
           if (Math.abs(d[i] - BG[0]) + Math.abs(d[i + 1] - BG[1]) + Math.abs(d[i + 2] - BG[2]) > 24) ink++;
         }
         cv.setAttribute('data-ink', String(ink));
         if (ink < 20) blank++;
-        var r = cv.getBoundingClientRect();
-        cv.setAttribute('data-rect', [r.left + window.scrollX, r.top + window.scrollY, r.width, r.height].map(Math.round).join(','));
       });
     });
+    document.querySelectorAll('img.sheet').forEach(rect);
     root.setAttribute('data-blank-views', String(blank));
     root.setAttribute('data-hscroll', root.scrollWidth > root.clientWidth ? 'yes' : 'no');
   }
 
   // The self-test's interaction check on the first case with an output: synthetic drag, wheel,
-  // double-click and wireframe toggle, each must change (or restore) the pixels it should.
+  // double-click, the wireframe switch and the ⇄ button, each must change (or restore) the pixels.
   function interaction() {
-    var c = cases.filter(function (x) { return !item(x, 'gen').empty && x.views.length === 3; })[0];
+    var c = cases.filter(function (x) { return x.drawn && !item(x, 'gen').empty && x.views.length === 3; })[0];
     if (!c) return 'no case';
     function view(which) { return c.views.filter(function (v) { return v.which === which; })[0]; }
     function pixels(v) { return Array.prototype.slice.call(v.ctx.getImageData(0, 0, v.canvas.width, v.canvas.height).data); }
-    // Pixels that differ clearly: "the same" allows a little anti-aliasing noise (a 2D canvas may
-    // move to the GPU between two draws), "changed" asks for more.
+    // Pixels that differ clearly: "the same" allows a little anti-aliasing noise, "changed" asks for more.
     function differing(a, b) {
       var n = 0;
       for (var i = 0; i < a.length; i += 4) {
@@ -615,15 +473,22 @@
     }
     function same(a, b) { return differing(a, b) < 20; }
     function changed(a, b) { return differing(a, b) > 50; }
-    var gen = view('gen'), pts = view('points'), cv = gen.canvas, r = cv.getBoundingClientRect();
+    var gen = view('gen'), pts = view('points'), cv = gen.canvas, r = cv.getBoundingClientRect(), el = c.viewsEl;
     var x = r.left + r.width / 2, y = r.top + r.height / 2, out = [];
     function at(type, dx, dy) {
       return new PointerEvent(type, { bubbles: true, cancelable: true, clientX: x + dx, clientY: y + dy, pointerId: 1, pointerType: 'mouse', isPrimary: true, buttons: 1 });
     }
     var before = pixels(gen), beforePts = pixels(pts);
-    cv.dispatchEvent(at('pointerdown', 0, 0));
-    cv.dispatchEvent(at('pointermove', 40, 12));
-    cv.dispatchEvent(at('pointerup', 40, 12));
+    // A synthetic pointer cannot be captured (OrbitControls asks to): no capture while it runs.
+    el.setPointerCapture = el.releasePointerCapture = function () {};
+    try {
+      cv.dispatchEvent(at('pointerdown', 0, 0));
+      cv.dispatchEvent(at('pointermove', 40, 12));
+      cv.dispatchEvent(at('pointerup', 40, 12));
+    } finally {
+      delete el.setPointerCapture;
+      delete el.releasePointerCapture;
+    }
     drawCase(c);
     var orbited = pixels(gen);
     out.push(changed(before, orbited) ? 'orbit' : 'no-orbit', changed(beforePts, pixels(pts)) ? 'linked' : 'unlinked');
@@ -643,23 +508,48 @@
       box.dispatchEvent(new Event('change'));
       drawCase(c);
     }
+    var flip = el.querySelector('button.flip');
+    if (flip) {
+      flip.click();
+      drawCase(c);
+      var flipped = changed(before, pixels(gen));
+      flip.click();
+      drawCase(c);
+      out.push(flipped && same(before, pixels(gen)) ? 'flip' : 'no-flip');
+    }
     return out.join(' ');
   }
 
+  // Scroll to every case as a reader would: each must be drawn once it is near the viewport.
+  function runSelftest() {
+    var unreached = 0;
+    cases.forEach(function (c) {
+      c.section.scrollIntoView();
+      flush(0);
+      if (three && !c.drawn) unreached++;
+    });
+    window.scrollTo(0, 0);
+    flush(0);
+    root.setAttribute('data-unreached', String(unreached));
+    report();
+    if (three) root.setAttribute('data-interaction', interaction());
+  }
+
   try {
-    pickRenderer();
-    setup();
-    if (selftest) {
-      cases.forEach(safeDraw);
-      ready();
-      report();
-      root.setAttribute('data-interaction', interaction());
+    three = startThree();
+    if (three) {
+      root.setAttribute('data-renderer', 'webgl');
+      root.setAttribute('data-three', THREE.REVISION);
+      applyOpts();
     } else {
-      schedule();
+      fallback();
     }
+    setup();
+    if (selftest) runSelftest();
+    else schedule();
   } catch (e) {
     note(e.message);
+    fallback();
     root.setAttribute('data-viewer', 'error');
-    root.classList.remove('js');
   }
 })();
