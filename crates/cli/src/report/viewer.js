@@ -15,8 +15,8 @@
 // WebGLRenderer draws each view in turn into its own offscreen canvas, copied into the view's 2D
 // canvas. A case is drawn when it comes within a screen of the viewport (and again after a change),
 // the visible ones first, in frames of at most ~25 ms; a case never scrolled to costs nothing (its
-// JSON is not even parsed). Without WebGL2, or when drawing fails, the page shows the PNG sheets
-// instead (`html.no-webgl`, page.css).
+// JSON is not even parsed). Without WebGL2, or when its context is lost, the page shows the PNG
+// sheets instead (`html.no-webgl`, page.css).
 //
 // The URL's hash sets the switches (`#wire=0&back=0&marks=0&open=0&png=1`) and `webgl=0` acts as if
 // there were no WebGL. `#selftest` scrolls to every case, draws it, and writes what it saw into the
