@@ -39,7 +39,7 @@ pub use arch::{matched_config, Network};
 pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
 pub use config::{Arch, Config, ContextKind, RopeDispatch, RopeKind, RopeSemantics, Windows, Wiring};
 pub use device::{open as open_device, DeviceChoice, Opened};
-pub use edit::{evaluate_edit, Edit, EditOutcome, EditRow, EditTask, Region};
+pub use edit::{evaluate_edit, Edit, EditOptions, EditOutcome, EditRow, EditTask, Region};
 pub use error::{ModelError, Result};
 pub use eval::{
     ceiling, evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions,

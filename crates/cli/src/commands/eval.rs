@@ -8,8 +8,8 @@ use tssr_mesh::shapes::ShapeOptions;
 use tssr_mesh::tokenizer::Vocab;
 use tssr_model::data::Split;
 use tssr_model::TrainSettings;
-use tssr_model::{EditTask, Model};
 use tssr_model::{folder_cases, procedural_cases, trained_distribution, Case, EvalOptions, FaceStrategy, HeldOut};
+use tssr_model::{EditTask, Model};
 
 use crate::args::input::Up;
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};

@@ -9,7 +9,7 @@ use tssr_mesh::io::{write_mesh, Input};
 use tssr_mesh::render::{Item, Panel};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
-use tssr_model::Condition;
+use tssr_model::{Condition, EditOptions};
 
 use crate::args::input::{MeshInput, Up};
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
@@ -67,7 +67,9 @@ fn complete(
     };
     let (bar, start) = (super::inpaint::step_bar(model, opts), Instant::now());
     let edit = model
-        .complete(&scan, &kept, a.up.into(), faces, opts, a.seed, |r| super::inpaint::advance(&bar, r))
+        .complete(&scan, &kept, faces, &EditOptions { up: a.up.into(), sampler: *opts, point_seed: a.seed }, |r| {
+            super::inpaint::advance(&bar, r)
+        })
         .map_err(|e| anyhow::anyhow!("{} with {}: {e}", a.input.display(), keep.display()))?;
     bar.finish_and_clear();
     write_mesh(&a.out, &edit.mesh)?;

@@ -10,7 +10,7 @@ use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{Item, Panel};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
-use tssr_model::{Edit, Region, StepReport};
+use tssr_model::{Edit, EditOptions, Region, StepReport};
 
 use crate::args::input::{MeshInput, Up};
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
@@ -102,7 +102,9 @@ pub fn run(a: Args) -> Result<()> {
 
     let (bar, start) = (step_bar(&model, &opts), Instant::now());
     let edit = model
-        .inpaint(&mesh, a.up.into(), &region, k, &opts, a.seed, |r| advance(&bar, r))
+        .inpaint(&mesh, &region, k, &EditOptions { up: a.up.into(), sampler: opts, point_seed: a.seed }, |r| {
+            advance(&bar, r)
+        })
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
     bar.finish_and_clear();
     write_mesh(&a.out, &edit.mesh)?;

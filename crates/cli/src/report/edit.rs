@@ -154,8 +154,14 @@ fn markdown(title: &str, task: EditTask, s: &Summaries, rows: &[EditRow]) -> Str
         EditTask::Inpaint => "a box around a random vertex holding 10–40 % of the faces is regenerated (K = its faces), the rest kept",
         EditTask::Complete => "the faces beyond a random plane (30–70 % quantile) are generated from their side's points (K = their count), the rest kept",
     };
-    let _ = writeln!(md, "{} shapes; {what}. F1 at τ = 0.02 in the [−1, 1] frame; F1 of an empty part counts 0.\n", rows.len());
-    md.push_str("| measure | median F1 | mean F1 | median CD-L1 | median NC | empty |\n|---|---:|---:|---:|---:|---:|\n");
+    let _ = writeln!(
+        md,
+        "{} shapes; {what}. F1 at τ = 0.02 in the [−1, 1] frame; F1 of an empty part counts 0.\n",
+        rows.len()
+    );
+    md.push_str(
+        "| measure | median F1 | mean F1 | median CD-L1 | median NC | empty |\n|---|---:|---:|---:|---:|---:|\n",
+    );
     for (name, x) in [
         ("region: edit (new faces vs removed part)", &s.region),
         ("region: regenerate all (its faces there vs removed part)", &s.regen_region),
@@ -175,7 +181,9 @@ fn markdown(title: &str, task: EditTask, s: &Summaries, rows: &[EditRow]) -> Str
         s.region.faces_out_over_asked,
         s.region.seconds_per_mesh
     );
-    md.push_str("| shape | faces | removed | new | region F1 | regenerated region F1 | whole F1 | regenerated whole F1 |\n");
+    md.push_str(
+        "| shape | faces | removed | new | region F1 | regenerated region F1 | whole F1 | regenerated whole F1 |\n",
+    );
     md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|\n");
     let g = |m: Option<tssr_mesh::metrics::Metrics>| m.map_or("—".into(), |m| format!("{:.3}", m.f1));
     for r in rows {

@@ -21,7 +21,7 @@ use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, Vocab};
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
 
-use super::{split, Edit, Region};
+use super::{split, Edit, EditOptions, Region};
 use crate::data::derive;
 use crate::error::{ModelError, Result};
 use crate::eval::{Case, EvalOptions};
@@ -97,7 +97,8 @@ fn inpaint_box(mesh: &Mesh, rng: &mut impl Rng) -> Aabb {
     let c = geom::to64(v[rng.random_range(0..v.len())]);
     let share: f64 = rng.random_range(0.1..=0.4);
     let cheb = |i: u32| (0..3).map(|a| (v[i as usize][a] as f64 - c[a]).abs()).fold(0.0, f64::max);
-    let mut radius: Vec<f64> = mesh.faces().iter().map(|f| f.iter().map(|&i| cheb(i)).fold(f64::MAX, f64::min)).collect();
+    let mut radius: Vec<f64> =
+        mesh.faces().iter().map(|f| f.iter().map(|&i| cheb(i)).fold(f64::MAX, f64::min)).collect();
     radius.sort_by(f64::total_cmp);
     let m = ((share * radius.len() as f64).round() as usize).clamp(1, radius.len() - 1);
     let r = radius[m - 1];
@@ -127,6 +128,9 @@ fn complete_side(mesh: &Mesh, rng: &mut impl Rng) -> Vec<bool> {
     along.iter().map(|&a| a > offset).collect()
 }
 
+/// Whether face `f` of a mesh lies in the edited region.
+type InRegion = Box<dyn Fn(&Mesh, usize) -> bool>;
+
 /// Evaluate `task` on case `i` (seeded by `opts.seed` and `i`).
 pub fn evaluate_edit(model: &Model, case: &Case, i: u64, task: EditTask, opts: &EvalOptions) -> Result<EditOutcome> {
     let vocab = Vocab::new(model.config().bins)?;
@@ -138,14 +142,15 @@ pub fn evaluate_edit(model: &Model, case: &Case, i: u64, task: EditTask, opts: &
     let mut rng = ChaCha8Rng::seed_from_u64(derive(opts.seed, 5, i));
     let sampler = SamplerOptions { seed: derive(opts.sampler.seed, 3, i), ..opts.sampler };
     let point_seed = derive(opts.seed, 2, i);
-    let (removed, edit, seconds, in_region): (Vec<bool>, Edit, f64, Box<dyn Fn(&Mesh, usize) -> bool>) = match task {
+    let how = EditOptions { up: case.up, sampler, point_seed };
+    let (removed, edit, seconds, in_region): (Vec<bool>, Edit, f64, InRegion) = match task {
         EditTask::Inpaint => {
             let b = inpaint_box(gt, &mut rng);
             let region = Region::Box(b);
             let removed = region.select(gt)?;
             let k = FaceCount::new(removed.iter().filter(|&&r| r).count())?;
             let start = Instant::now();
-            let edit = model.inpaint(gt, case.up, &region, k, &sampler, point_seed, |_| {})?;
+            let edit = model.inpaint(gt, &region, k, &how, |_| {})?;
             let inside = move |m: &Mesh, f: usize| {
                 m.faces()[f].iter().any(|&v| {
                     let p = m.vertices()[v as usize];
@@ -163,7 +168,7 @@ pub fn evaluate_edit(model: &Model, case: &Case, i: u64, task: EditTask, opts: &
             let scan = sample_points(&beyond, 4 * model.config().points, point_seed)?;
             let k = FaceCount::new(beyond.num_faces())?;
             let start = Instant::now();
-            let edit = model.complete(&scan, &kept, case.up, k, &sampler, point_seed, |_| {})?;
+            let edit = model.complete(&scan, &kept, k, &how, |_| {})?;
             // The regenerated faces on the removed side: nearer the removed part than the kept one.
             let (near_removed, near_kept) = (tssr_mesh::bvh::Bvh::new(&beyond), tssr_mesh::bvh::Bvh::new(&kept));
             let beyond_plane = move |m: &Mesh, f: usize| {
@@ -211,7 +216,8 @@ mod tests {
         let cfg = Config { max_faces: 60, ..Config::micro() };
         let net = seeded_network(&cfg, 2, &candle_core::Device::Cpu).unwrap().1;
         let model = Model::from_network(crate::arch::Network::Tssr(net));
-        let cases = procedural_cases(2, HeldOut::Validation, &ShapeOptions { max_faces: 40, ..Default::default() }).unwrap();
+        let cases =
+            procedural_cases(2, HeldOut::Validation, &ShapeOptions { max_faces: 40, ..Default::default() }).unwrap();
         let opts = EvalOptions {
             strategy: FaceStrategy::S1,
             sampler: SamplerOptions { steps: 2, ..Default::default() },
@@ -226,7 +232,7 @@ mod tests {
                 assert!(removed > 0 && removed < case.mesh.num_faces());
                 if task == EditTask::Inpaint {
                     let share = removed as f64 / case.mesh.num_faces() as f64;
-                    assert!(share >= 0.05 && share <= 0.6, "{share}");
+                    assert!((0.05..=0.6).contains(&share), "{share}");
                 }
                 assert_eq!(o.edit.kept_faces, case.mesh.num_faces() - removed);
                 assert!(o.row.whole.is_some(), "the kept part alone has area");

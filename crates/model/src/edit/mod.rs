@@ -45,6 +45,17 @@ pub struct Edit {
     pub non_manifold_dropped: usize,
 }
 
+/// How an edit reads its input and samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EditOptions {
+    /// The input's up axis (the output keeps it).
+    pub up: UpAxis,
+    /// The sampler (its own seed included).
+    pub sampler: SamplerOptions,
+    /// The seed of the condition's point sampling.
+    pub point_seed: u64,
+}
+
 impl Edit {
     /// New faces in the result.
     pub fn new_faces(&self) -> usize {
@@ -105,31 +116,30 @@ fn sampled_area(points: &[[f32; 3]]) -> f64 {
 
 impl Model {
     /// In-paint: regenerate the faces of `mesh` that `region` selects as `new_faces` new ones, the
-    /// others kept. The condition is the whole input's point cloud (seeded by `point_seed`); the new
-    /// slots sit where the selected faces sorted.
+    /// others kept. The condition is the whole input's point cloud; the new slots sit where the
+    /// selected faces sorted.
     pub fn inpaint(
         &self,
         mesh: &Mesh,
-        up: UpAxis,
         region: &Region,
         new_faces: FaceCount,
-        opts: &SamplerOptions,
-        point_seed: u64,
+        opts: &EditOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Edit> {
         let selected = region.select(mesh)?;
         let (kept, removed) = split(mesh, &selected)?;
-        let cond = Condition::for_model(&Input::Mesh(mesh.clone()), up, self.config(), point_seed)?;
+        let cond = Condition::for_model(&Input::Mesh(mesh.clone()), opts.up, self.config(), opts.point_seed)?;
         let vocab = Vocab::new(self.config().bins)?;
         let cells: Vec<[u32; 3]> = removed
             .faces()
             .iter()
             .map(|f| {
-                let q = f.map(|i| Convention::Tssr.quantize(&cond.frame, vocab, geom::to64(removed.vertices()[i as usize])));
+                let q = f
+                    .map(|i| Convention::Tssr.quantize(&cond.frame, vocab, geom::to64(removed.vertices()[i as usize])));
                 *q.iter().min_by_key(|&&[x, y, z]| (z, y, x)).expect("three corners")
             })
             .collect();
-        self.edit(&cond, &kept, &cells, new_faces, opts, on_step)
+        self.edit(&cond, &kept, &cells, new_faces, &opts.sampler, on_step)
     }
 
     /// Complete: generate `new_faces` faces that, with `kept` (kept face for face), fit the points of
@@ -140,12 +150,11 @@ impl Model {
         &self,
         scan: &PointCloud,
         kept: &Mesh,
-        up: UpAxis,
         new_faces: FaceCount,
-        opts: &SamplerOptions,
-        point_seed: u64,
+        opts: &EditOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Edit> {
+        let (up, point_seed) = (opts.up, opts.point_seed);
         if scan.is_empty() {
             return Err(ModelError::Input("the point cloud is empty".into()));
         }
@@ -186,7 +195,7 @@ impl Model {
             // The scan lies on the kept surface: spread the new slots over all of it.
             cells = scan.points().iter().step_by(stride).map(|&p| cell(p)).collect();
         }
-        self.edit(&cond, &kept, &cells, new_faces, opts, on_step)
+        self.edit(&cond, &kept, &cells, new_faces, &opts.sampler, on_step)
     }
 
     /// The shared part of an edit: the canvas of `kept` and `new_faces` slots keyed by `cells`, the
@@ -253,8 +262,7 @@ mod tests {
     /// corners bit-identical positions; every new face is a proper triangle, no face repeats and no
     /// edge has three faces.
     fn check(input: &Mesh, selected: &[bool], edit: &Edit) {
-        let kept: Vec<[u32; 3]> =
-            input.faces().iter().zip(selected).filter(|(_, &s)| !s).map(|(f, _)| *f).collect();
+        let kept: Vec<[u32; 3]> = input.faces().iter().zip(selected).filter(|(_, &s)| !s).map(|(f, _)| *f).collect();
         assert_eq!(edit.kept_faces, kept.len());
         let bits = |m: &Mesh, i: u32| m.vertices()[i as usize].map(f32::to_bits);
         for (out, inp) in edit.mesh.faces().iter().zip(&kept) {
@@ -291,8 +299,9 @@ mod tests {
             };
             let Ok(selected) = region.select(&input) else { continue };
             let k = FaceCount::new(rng.random_range(1..12)).unwrap();
-            let opts = SamplerOptions { steps: 3, seed, ..Default::default() };
-            let edit = m.inpaint(&input, UpAxis::Y, &region, k, &opts, seed, |_| {}).unwrap();
+            let sampler = SamplerOptions { steps: 3, seed, ..Default::default() };
+            let opts = EditOptions { up: UpAxis::Y, sampler, point_seed: seed };
+            let edit = m.inpaint(&input, &region, k, &opts, |_| {}).unwrap();
             check(&input, &selected, &edit);
             edited += 1;
             let again = tokenize_in(&edit.mesh, edit.frame, Vocab::new(m.config().bins).unwrap()).tokens;
@@ -307,21 +316,23 @@ mod tests {
         let input = shape(3);
         // Keep the faces below the middle height (y up); the scan is the surface above it.
         let mid = input.bbox().center()[1];
-        let selected: Vec<bool> = (0..input.num_faces()).map(|f| input.triangle(f).iter().all(|v| v[1] > mid)).collect();
+        let selected: Vec<bool> =
+            (0..input.num_faces()).map(|f| input.triangle(f).iter().all(|v| v[1] > mid)).collect();
         let (kept, above) = split(&input, &selected).unwrap();
         let scan = sample_points(&above, 2000, 1).unwrap();
-        let opts = SamplerOptions { steps: 3, ..Default::default() };
+        let sampler = SamplerOptions { steps: 3, ..Default::default() };
+        let opts = EditOptions { up: UpAxis::Y, sampler, point_seed: 0 };
         let k = FaceCount::new(above.num_faces()).unwrap();
-        let edit = m.complete(&scan, &kept, UpAxis::Y, k, &opts, 0, |_| {}).unwrap();
+        let edit = m.complete(&scan, &kept, k, &opts, |_| {}).unwrap();
         assert_eq!(&edit.mesh.vertices()[..kept.num_vertices()], kept.vertices());
         assert_eq!(&edit.mesh.faces()[..kept.num_faces()], kept.faces());
         assert_eq!(edit.new_faces() + edit.collapsed + edit.non_manifold_dropped, above.num_faces());
-        let e = m.complete(&PointCloud::default(), &kept, UpAxis::Y, k, &opts, 0, |_| {}).unwrap_err();
+        let e = m.complete(&PointCloud::default(), &kept, k, &opts, |_| {}).unwrap_err();
         assert!(e.to_string().contains("empty"), "{e}");
-        let e = m.complete(&scan, &Mesh::empty(), UpAxis::Y, k, &opts, 0, |_| {}).unwrap_err();
+        let e = m.complete(&scan, &Mesh::empty(), k, &opts, |_| {}).unwrap_err();
         assert!(e.to_string().contains("no faces"), "{e}");
         let too_many = FaceCount::new(200).unwrap();
-        let e = m.complete(&scan, &kept, UpAxis::Y, too_many, &opts, 0, |_| {}).unwrap_err().to_string();
+        let e = m.complete(&scan, &kept, too_many, &opts, |_| {}).unwrap_err().to_string();
         assert!(e.contains("kept faces") && e.contains("200 new ones"), "{e}");
     }
 
@@ -339,8 +350,14 @@ mod tests {
         let new = [z1, y1, x1 - 8, z2, y2, x2 + 1, z1 + 3, y1 + 3, x1 - 3];
         let kept_tokens = tokenize_in(&kept, frame, vocab).tokens;
         let canvas = Canvas::place(kept_tokens.faces().copied().collect(), vec![new]).unwrap();
-        let tokens: Vec<u32> =
-            canvas.slots().iter().flat_map(|s| match s { crate::tssr::canvas::Slot::Kept(t) => *t, _ => new }).collect();
+        let tokens: Vec<u32> = canvas
+            .slots()
+            .iter()
+            .flat_map(|s| match s {
+                crate::tssr::canvas::Slot::Kept(t) => *t,
+                _ => new,
+            })
+            .collect();
         let tokens = TokenSeq::new(tokens).unwrap();
         let a = assemble::assemble(&kept, &frame, vocab, &tokens, &canvas, 1).unwrap();
         assert_eq!(a.mesh.num_faces(), 2);

@@ -174,7 +174,8 @@ fn invalid_faces(tokens: &[u32], canvas: &Canvas) -> Vec<usize> {
 fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize], canvas: &Canvas) -> Vec<usize> {
     let n = tokens.len() / TOKENS_PER_FACE;
     let mean = |f: usize| p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].iter().sum::<f32>();
-    let (kept, mut order): (Vec<usize>, Vec<usize>) = (0..n).filter(|f| !skip.contains(f)).partition(|&f| canvas.is_kept(f));
+    let (kept, mut order): (Vec<usize>, Vec<usize>) =
+        (0..n).filter(|f| !skip.contains(f)).partition(|&f| canvas.is_kept(f));
     order.sort_by(|&a, &b| mean(b).total_cmp(&mean(a)).then(a.cmp(&b)));
     let mut count: std::collections::HashMap<([u32; 3], [u32; 3]), u8> = std::collections::HashMap::new();
     let mut bad = Vec::new();
@@ -408,8 +409,8 @@ pub fn sample_canvas(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::tssr::canvas::Slot;
     use crate::nn::init::seeded_network;
+    use crate::tssr::canvas::Slot;
     use tssr_mesh::pointcloud::sample_points;
 
     fn setup() -> (TssrNet, PointCloud) {
@@ -597,13 +598,15 @@ mod tests {
         let vocab = Vocab::new(net.config().bins).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for seed in 0..6u64 {
-            let face = |rng: &mut ChaCha8Rng| -> [u32; 9] { std::array::from_fn(|_| rng.random_range(0..vocab.bins())) };
+            let face =
+                |rng: &mut ChaCha8Rng| -> [u32; 9] { std::array::from_fn(|_| rng.random_range(0..vocab.bins())) };
             let kept: Vec<[u32; 9]> = (0..rng.random_range(1..8)).map(|_| face(&mut rng)).collect();
             let keys: Vec<[u32; 9]> = (0..rng.random_range(1..6)).map(|_| face(&mut rng)).collect();
             let canvas = Canvas::place(kept, keys).unwrap();
             let free = 9 * canvas.new_faces();
             for method in [Method::Hybrid, Method::MaskOnly] {
-                let opts = SamplerOptions { method, steps: 4, sigma: 1.1, seed, early_stop: false, ..Default::default() };
+                let opts =
+                    SamplerOptions { method, steps: 4, sigma: 1.1, seed, early_stop: false, ..Default::default() };
                 let mut seen = Vec::new();
                 let out = sample_canvas(&net, &cloud, &canvas, &opts, |r| seen.push(r.masked)).unwrap();
                 assert_eq!(out.num_faces(), canvas.faces().get());
