@@ -440,3 +440,115 @@ fn the_released_folder_is_a_checkpoint_and_imports() {
     assert_eq!(o.status.code(), Some(1));
     assert!(!out.exists());
 }
+
+/// `tssr inpaint` and `tssr generate --keep` with the built-in model: the kept faces come back as
+/// the input had them (the same OBJ lines), the render is written; bad regions, face lists and
+/// counts are refused with the counts or the file named, and nothing is written.
+#[test]
+fn inpaint_and_completion_keep_the_rest_and_refuse_bad_regions() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let input = d.join("box.obj");
+    // A unit cube (12 faces, y up), off the origin.
+    std::fs::write(
+        &input,
+        "v 10 0 0\nv 11 0 0\nv 11 1 0\nv 10 1 0\nv 10 0 1\nv 11 0 1\nv 11 1 1\nv 10 1 1\n\
+         f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n",
+    )
+    .unwrap();
+    let out = d.join("out.obj");
+    let png = d.join("out.png");
+    let o = tssr(&[
+        "inpaint",
+        "--input",
+        s(&input),
+        "--region",
+        "10.5,0.5,0.5,11.5,1.5,1.5",
+        "--new-faces",
+        "6",
+        "--steps",
+        "2",
+        "--out",
+        s(&out),
+        "--render",
+        s(&png),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("faces kept"), "{}", stderr(&o));
+    assert!(png.is_file());
+    // Vertex 7 (11, 1, 1) is the only corner in the box: the seven faces without it are kept, first,
+    // with their corners where the input had them.
+    let read = |p: &Path| {
+        let m = tssr_mesh::read_mesh(p).unwrap();
+        m.faces().iter().map(|f| f.map(|i| m.vertices()[i as usize])).collect::<Vec<_>>()
+    };
+    let kept: Vec<_> = read(&input).into_iter().filter(|f| !f.contains(&[11.0, 1.0, 1.0])).collect();
+    assert_eq!(kept.len(), 7);
+    assert_eq!(&read(&out)[..7], &kept[..]);
+
+    let faces = d.join("faces.txt");
+    std::fs::write(&faces, "0 1 # the bottom\n").unwrap();
+    let listed = d.join("listed.obj");
+    let o = tssr(&[
+        "inpaint",
+        "--input",
+        s(&input),
+        "--faces-from",
+        s(&faces),
+        "--new-faces",
+        "2",
+        "--steps",
+        "2",
+        "--out",
+        s(&listed),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&read(&listed)[..10], &read(&input)[2..]);
+
+    // Completion: the top half kept, the bottom half's surface as the scan.
+    let top = d.join("top.obj");
+    std::fs::write(&top, "v 10 1 0\nv 11 1 0\nv 11 1 1\nv 10 1 1\nf 1 4 3\nf 1 3 2\n").unwrap();
+    let done = d.join("done.obj");
+    let o = tssr(&[
+        "generate",
+        "--input",
+        s(&input),
+        "--keep",
+        s(&top),
+        "--faces",
+        "10",
+        "--steps",
+        "2",
+        "--out",
+        s(&done),
+        "--render",
+        s(&d.join("done.png")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&read(&done)[..2], &read(&top)[..]);
+
+    let refused = d.join("refused.obj");
+    let missing = d.join("missing.txt");
+    let cases: [(&[&str], &str); 5] = [
+        (&["--region", "20,20,20,21,21,21", "--new-faces", "4"], "selects none of the mesh's 12 faces"),
+        (&["--region", "0,-1,-1,20,2,2", "--new-faces", "4"], "selects all 12 faces"),
+        (&["--region", "1,2,3", "--new-faces", "4"], "expected six numbers"),
+        (&["--faces-from", s(&faces), "--new-faces", "0"], "--new-faces"),
+        (&["--faces-from", s(&missing), "--new-faces", "3"], "missing.txt: cannot read"),
+    ];
+    for (args, why) in cases {
+        let mut full = vec!["inpaint", "--input", s(&input), "--out", s(&refused)];
+        full.extend_from_slice(args);
+        let o = tssr(&full);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(why), "{args:?}: {}", stderr(&o));
+        assert!(!refused.exists(), "{args:?} wrote a file");
+    }
+    std::fs::write(&faces, "3 12\n").unwrap();
+    let o =
+        tssr(&["inpaint", "--input", s(&input), "--faces-from", s(&faces), "--new-faces", "3", "--out", s(&refused)]);
+    assert!(stderr(&o).contains("face index 12 is out of range: the mesh has 12 faces"), "{}", stderr(&o));
+    let o = tssr(&["inpaint", "--input", s(&input), "--new-faces", "3", "--out", s(&refused)]);
+    assert_eq!(o.status.code(), Some(2), "neither --region nor --faces-from: a usage error");
+    assert!(!refused.exists());
+}

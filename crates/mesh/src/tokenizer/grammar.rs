@@ -80,7 +80,7 @@ impl FaceGrammar {
 }
 
 /// Whether three grid points lie on one line (zero cross product, exact in integers).
-fn collinear(a: Vertex, b: Vertex, c: Vertex) -> bool {
+pub fn collinear(a: Vertex, b: Vertex, c: Vertex) -> bool {
     let d = |p: Vertex, q: Vertex| [0, 1, 2].map(|i| q[i] as i64 - p[i] as i64);
     let (u, w) = (d(a, b), d(a, c));
     u[1] * w[2] - u[2] * w[1] == 0 && u[2] * w[0] - u[0] * w[2] == 0 && u[0] * w[1] - u[1] * w[0] == 0

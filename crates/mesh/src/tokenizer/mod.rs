@@ -17,7 +17,7 @@ pub mod vocab;
 pub use detokenize::{detokenize, DecodeOptions};
 pub use encode::{tokenize, tokenize_in, tokenize_with, CleanReport, Convention, Tokenized, TokenizerOptions};
 pub use frame::{Frame, Normalization, UpAxis};
-pub use grammar::FaceGrammar;
+pub use grammar::{collinear, FaceGrammar};
 pub use released::{ReleasedTokenizer, ReleasedVocab, TriangleSoup};
 pub use seq::{FaceCount, SharedVertexGroups, TokenPos, TokenSeq, TOKENS_PER_FACE};
 pub use vocab::{Rounding, Vocab};

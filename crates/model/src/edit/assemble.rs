@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 
-use tssr_mesh::tokenizer::{detokenize, Convention, DecodeOptions, Frame, TokenSeq, Vocab};
+use tssr_mesh::tokenizer::{collinear, detokenize, Convention, DecodeOptions, Frame, TokenSeq, Vocab};
 use tssr_mesh::topology::keep_manifold_edges_after;
 use tssr_mesh::{geom, Mesh};
 
@@ -15,8 +15,8 @@ use crate::tssr::canvas::{Canvas, Slot};
 pub(super) struct Assembled {
     /// Kept faces first (input order), then the new ones; kept vertices first, bit for bit.
     pub mesh: Mesh,
-    /// New faces dropped because their vertices merged (welding, or two corners on one kept vertex)
-    /// or, when decoded, they repeated another new face.
+    /// New faces dropped because their vertices merged (welding, or two corners on one kept vertex),
+    /// they lie on a line of the grid, or, when decoded, they repeated another new face.
     pub collapsed: usize,
     /// New faces dropped because they would give an edge a third face or repeat a face (kept faces
     /// count first).
@@ -47,8 +47,8 @@ fn neighbourhood(cell: [u32; 3], radius: u32, bins: u32) -> Vec<[u32; 3]> {
 /// Assemble `kept` (the kept faces with only their vertices, in the input's coordinates) and the new
 /// slots of `canvas` as sampled in `tokens`. The new faces are detokenized alone with `weld` (as
 /// generate decodes), each of their vertices within `weld` bins of a kept vertex's cell becomes the
-/// nearest such kept vertex, and new faces that then collapse, repeat a face or give an edge a third
-/// face are dropped.
+/// nearest such kept vertex, and new faces that then collapse (a repeated corner, or collinear on
+/// the grid), repeat a face or give an edge a third face are dropped.
 pub(super) fn assemble(
     kept: &Mesh,
     frame: &Frame,
@@ -67,6 +67,9 @@ pub(super) fn assemble(
         kept_at.entry(Convention::Tssr.quantize(frame, vocab, geom::to64(v))).or_insert(i as u32);
     }
     let mut vertices = kept.vertices().to_vec();
+    // The grid cell of every output vertex, for the collinearity rule.
+    let mut cells: Vec<[u32; 3]> =
+        kept.vertices().iter().map(|&v| Convention::Tssr.quantize(frame, vocab, geom::to64(v))).collect();
     let index: Vec<u32> = decoded
         .vertices()
         .iter()
@@ -76,6 +79,7 @@ pub(super) fn assemble(
                 Some(&i) => i,
                 None => {
                     vertices.push(geom::to32(frame.from_unit(geom::to64(u))));
+                    cells.push(cell);
                     (vertices.len() - 1) as u32
                 }
             }
@@ -86,7 +90,8 @@ pub(super) fn assemble(
     let mut collapsed = canvas.new_faces() - decoded.num_faces();
     for f in decoded.faces() {
         let g = f.map(|i| index[i as usize]);
-        if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] {
+        let [a, b, c] = g.map(|i| cells[i as usize]);
+        if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] || collinear(a, b, c) {
             collapsed += 1;
         } else {
             faces.push(g);

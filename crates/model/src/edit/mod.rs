@@ -39,7 +39,8 @@ pub struct Edit {
     pub kept_faces: usize,
     /// K: new faces asked for.
     pub new_asked: usize,
-    /// New faces dropped because their vertices merged (welding, or onto one kept vertex).
+    /// New faces dropped because they collapsed: their corners merged (welding, or onto one kept
+    /// vertex) or lie on a line of the grid.
     pub collapsed: usize,
     /// New faces dropped because they would give an edge a third face or repeat a face.
     pub non_manifold_dropped: usize,
@@ -271,6 +272,7 @@ mod tests {
         for f in &edit.mesh.faces()[edit.kept_faces..] {
             assert!(f[0] != f[1] && f[1] != f[2] && f[0] != f[2], "{f:?}");
         }
+        assert_eq!(topology(&edit.mesh).degenerate_faces, topology(input).degenerate_faces, "no new face without area");
         let mut sets = std::collections::HashSet::new();
         assert!(edit.mesh.faces().iter().all(|f| {
             let mut s = *f;
