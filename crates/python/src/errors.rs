@@ -86,7 +86,7 @@ pub fn invalid(message: impl Into<String>) -> PyErr {
 }
 
 /// The text of a panic's payload.
-pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         s.to_string()
     } else if let Some(s) = payload.downcast_ref::<String>() {
@@ -99,11 +99,13 @@ pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 /// Run `f`, turning a panic into a `tssr.GenerationError` (a bug: the message says so) so that no
 /// panic ever reaches Python as pyo3's `PanicException`.
 pub fn no_panic<T>(what: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
-        Ok(r) => r,
-        Err(payload) => Err(GenerationError::new_err(format!(
-            "internal error in {what} (a bug in tssr, please report it): {}",
-            panic_message(payload.as_ref())
-        ))),
-    }
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| Err(bug(what, payload.as_ref())))
+}
+
+/// A panic in `what` (its payload) as the `tssr.GenerationError` that says it is a bug.
+pub fn bug(what: &str, payload: &(dyn std::any::Any + Send)) -> PyErr {
+    GenerationError::new_err(format!(
+        "internal error in {what} (a bug in tssr, please report it): {}",
+        panic_message(payload)
+    ))
 }

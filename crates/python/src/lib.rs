@@ -10,13 +10,14 @@
 mod convert;
 mod errors;
 mod model;
+mod sampler;
 
 use std::path::PathBuf;
 
 use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use tssr_mesh::io::{read_mesh as read_mesh_file, write_mesh as write_mesh_file};
+use tssr_mesh::io::write_mesh as write_mesh_file;
 use tssr_mesh::metrics::{compute, MetricOptions};
 use tssr_mesh::pointcloud::{farthest_point_sample, sample_points as sample_surface};
 use tssr_mesh::shapes::{dataset_seed, try_procedural, write_dataset, Family, ShapeOptions, Yaw};
@@ -31,13 +32,7 @@ use errors::{file_error, invalid, mesh_error, no_panic};
 #[pyfunction]
 #[pyo3(signature = (path, max_faces=model::DEFAULT_MAX_FACES))]
 fn read_mesh(py: Python<'_>, path: PathBuf, max_faces: usize) -> PyResult<MeshArrays<'_>> {
-    let mesh = no_panic("read_mesh", || {
-        py.detach(|| {
-            let mesh = read_mesh_file(&path).map_err(file_error)?;
-            mesh.validate(Some(max_faces)).map_err(|e| file_error(e.at(&path)))?;
-            Ok(mesh)
-        })
-    })?;
+    let mesh = no_panic("read_mesh", || py.detach(|| convert::read_mesh(&path, max_faces)))?;
     Ok(mesh_arrays(py, mesh))
 }
 
@@ -253,6 +248,7 @@ fn _tssr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_MAX_FACES", model::DEFAULT_MAX_FACES)?;
     m.add("BUILTIN_NAME", tssr_model::builtin::NAME)?;
     m.add_class::<model::Model>()?;
+    m.add_class::<sampler::Options>()?;
     m.add_function(wrap_pyfunction!(model::load, m)?)?;
     m.add_function(wrap_pyfunction!(read_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(read_points, m)?)?;

@@ -1,38 +1,27 @@
-//! `tssr.load` and `Model.generate`: the CLI's `tssr generate` (crates/cli/src/commands/generate.rs)
-//! as calls, with the same library calls in the same order, so the same seed writes the same file.
-//!
-//! The GIL is released while the model loads and runs. Between sampler steps the step hook takes it
-//! back for a moment to run Python's signal handlers (Ctrl-C) and the `progress` callback; an
-//! exception from either ends the run: the hook unwinds out of the sampler with
-//! [`std::panic::resume_unwind`] (no panic message, nothing left behind: the sampler owns all it
-//! allocated) and [`generate`] turns it back into the exception.
+//! `tssr.load` and `Model.generate`, `Model.inpaint`, `Model.complete`: the CLI's `tssr generate`
+//! (crates/cli/src/commands/generate.rs, `--keep` included) and `tssr inpaint`
+//! (crates/cli/src/commands/inpaint.rs) as calls, with the same library calls in the same order, so
+//! the same seed writes the same file. Each runs the model through [`sampler::run`] (the GIL
+//! released, progress, Ctrl-C).
 
-use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
-use std::time::Instant;
 
-use numpy::PyReadonlyArray2;
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tssr_mesh::io::{read_input, Input};
-use tssr_mesh::tokenizer::{FaceCount, UpAxis};
+use tssr_mesh::geom::Aabb;
+use tssr_mesh::io::Input;
+use tssr_mesh::pointcloud::sample_points;
+use tssr_mesh::tokenizer::{FaceCount, TokenSeq, UpAxis};
 use tssr_mesh::MeshError;
-use tssr_model::{Condition, DeviceChoice, Method, SamplerOptions, StepReport};
+use tssr_model::{Condition, DeviceChoice, Edit, Region};
 
-use crate::convert::{array, mesh_arrays, mesh_from, points_from, MeshArrays};
-use crate::errors::{file_error, invalid, model_error, os_error, panic_message, CheckpointError, GenerationError};
+use crate::convert::{array, mesh_arrays, MeshArrays, Source, SourceArg};
+use crate::errors::{invalid, mesh_error, model_error, os_error, CheckpointError, GenerationError};
+use crate::sampler::{self, Options, Ran};
 
 /// Refuse meshes with more faces than this (the CLI's default `--max-faces`).
 pub const DEFAULT_MAX_FACES: usize = 2_000_000;
-
-/// T of the released sampler when `steps` is not given (the CLI's, the release's).
-const RELEASED_STEPS: usize = 200;
-
-/// The most steps a run may take (the CLI's `--steps` range).
-const MAX_STEPS: usize = 10_000;
-
-/// The most welding distance in bins (the CLI's `--weld` range).
-const MAX_WELD: u32 = 8;
 
 /// The up axis by name.
 pub fn up_axis(up: &str) -> PyResult<UpAxis> {
@@ -98,11 +87,8 @@ fn is_io(e: &tssr_model::ModelError) -> bool {
     )
 }
 
-/// Why a run ended early: an exception from the progress callback or a signal handler (Ctrl-C),
-/// carried out of the sampler by unwinding.
-struct Stop(PyErr);
-
-/// What a run produced, besides the mesh.
+/// What a run produced: the mesh, its tokens (N, 9), and what else the Python layer's
+/// `Mesh.metadata` shows.
 type Generated<'py> = (MeshArrays<'py>, Bound<'py, numpy::PyArray2<u32>>, Bound<'py, PyDict>);
 
 #[pymethods]
@@ -136,113 +122,34 @@ impl Model {
         serde_json::to_string(self.model.config()).map_err(|e| GenerationError::new_err(e.to_string()))
     }
 
-    /// Generate `faces` faces for one input: `path` (a mesh or point-cloud file), or `vertices` with
-    /// `faces_of` (a mesh), or `points` ((P, 6) with normals). Returns ((vertices, faces), tokens
-    /// (N, 9), info). The sampler options are the CLI's flags; None is the CLI's default.
-    #[pyo3(signature = (
-        faces, *, path=None, vertices=None, faces_of=None, points=None, up=String::from("y"), steps=None, sigma=None,
-        temperature=None, method=String::from("hybrid"), remask_invalid=None, face_grammar=None, early_stop=None, top_k=0,
-        weld=None, manifold=None, seed=0, max_input_faces=DEFAULT_MAX_FACES, progress=None
-    ))]
+    /// Generate `faces` faces for `source` (a path, `(vertices, faces)` or `(P, 6)` points with
+    /// normals). Returns ((vertices, faces), tokens (N, 9), info).
+    #[pyo3(signature = (source, faces, options, *, up=String::from("y"), max_input_faces=DEFAULT_MAX_FACES, progress=None))]
     #[allow(clippy::too_many_arguments)]
     fn generate<'py>(
         &self,
         py: Python<'py>,
+        source: SourceArg<'py>,
         faces: usize,
-        path: Option<PathBuf>,
-        vertices: Option<PyReadonlyArray2<'py, f32>>,
-        faces_of: Option<PyReadonlyArray2<'py, u32>>,
-        points: Option<PyReadonlyArray2<'py, f32>>,
+        options: PyRef<'py, Options>,
         up: String,
-        steps: Option<usize>,
-        sigma: Option<f64>,
-        temperature: Option<f64>,
-        method: String,
-        remask_invalid: Option<bool>,
-        face_grammar: Option<bool>,
-        early_stop: Option<bool>,
-        top_k: usize,
-        weld: Option<u32>,
-        manifold: Option<bool>,
-        seed: u64,
         max_input_faces: usize,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<Generated<'py>> {
         // As the CLI: everything that can be refused is checked before the model runs.
         let count = FaceCount::new(faces).map_err(|e| invalid(format!("faces: {e}")))?;
         let up = up_axis(&up)?;
-        let opts = options(
-            steps,
-            sigma,
-            temperature,
-            &method,
-            remask_invalid,
-            face_grammar,
-            early_stop,
-            top_k,
-            weld,
-            manifold,
-            seed,
-        )?;
+        let opts = &options.0;
         self.model.check_faces(count).map_err(|e| model_error(e, Some("faces")))?;
-        // The arrays are copied out while the GIL is held; a path is read without it.
-        let given = match (path, vertices, faces_of, points) {
-            (Some(p), None, None, None) => Source::Path(p),
-            (None, Some(v), Some(f), None) => Source::Input(Input::Mesh(mesh_from(&v, &f)?)),
-            (None, None, None, Some(p)) => Source::Input(Input::Points(points_from(&p)?)),
-            _ => return Err(invalid("give one input: path, vertices with faces_of, or points")),
-        };
-        py.check_signals()?;
-        let total = self.model.network().step_reports(&opts);
-        let start = Instant::now();
-        let outcome = py.detach(|| {
-            catch_unwind(AssertUnwindSafe(|| -> PyResult<_> {
-                let (input, name) = match given {
-                    Source::Path(p) => (read_input(&p).map_err(file_error)?, Some(p.display().to_string())),
-                    Source::Input(i) => (i, None),
-                };
-                if let Input::Mesh(m) = &input {
-                    m.validate(Some(max_input_faces)).map_err(|e| match &name {
-                        Some(n) => file_error(e.at(n)),
-                        None => crate::errors::mesh_error(e),
-                    })?;
-                }
-                let cond = Condition::for_model(&input, up, self.model.config(), seed)
-                    .map_err(|e| model_error(e, name.as_deref()))?;
-                let mut ran = 0usize;
-                let generation = self
-                    .model
-                    .generate(&cond, count, &opts, |r: &StepReport<'_>| {
-                        ran += 1;
-                        let step = r.step + 1;
-                        let stop = Python::attach(|py| -> PyResult<()> {
-                            py.check_signals()?;
-                            if let Some(cb) = &progress {
-                                cb.bind(py).call1((step, total))?;
-                            }
-                            Ok(())
-                        });
-                        if let Err(e) = stop {
-                            resume_unwind(Box::new(Stop(e)));
-                        }
-                    })
-                    .map_err(|e| model_error(e, None))?;
-                Ok((generation, ran))
-            }))
-        });
-        let (generation, ran) = match outcome {
-            Ok(r) => r?,
-            Err(payload) => match payload.downcast::<Stop>() {
-                Ok(stop) => return Err(stop.0),
-                Err(payload) => {
-                    return Err(GenerationError::new_err(format!(
-                        "internal error in generate (a bug in tssr, please report it): {}",
-                        panic_message(payload.as_ref())
-                    )))
-                }
-            },
-        };
-        let seconds = start.elapsed().as_secs_f64();
+        let source = Source::new(source)?;
+        let ran = sampler::run(py, "generate", progress, self.model.network().step_reports(opts), |hook| {
+            let name = source.name();
+            let input = source.input(max_input_faces)?;
+            let cond = Condition::for_model(&input, up, self.model.config(), opts.seed)
+                .map_err(|e| model_error(e, name.as_deref()))?;
+            self.model.generate(&cond, count, opts, hook).map_err(|e| model_error(e, None))
+        })?;
+        let generation = ran.value;
         if generation.mesh.is_empty() {
             return Err(GenerationError::new_err(format!(
                 "all {} generated faces collapsed when decoded (welding {} bins); try weld=0 or more steps",
@@ -253,73 +160,134 @@ impl Model {
         let info = PyDict::new(py);
         info.set_item("faces_asked", count.get())?;
         info.set_item("faces_generated", generation.tokens.num_faces())?;
-        info.set_item("steps", ran)?;
+        info.set_item("steps", ran.steps)?;
         info.set_item("non_manifold_dropped", generation.non_manifold_dropped)?;
-        info.set_item("seconds", seconds)?;
-        info.set_item("seed", seed)?;
-        let tokens: Vec<[u32; 9]> = generation.tokens.faces().copied().collect();
-        Ok((mesh_arrays(py, generation.mesh), array(py, tokens), info))
+        info.set_item("seconds", ran.seconds)?;
+        info.set_item("seed", opts.seed)?;
+        Ok((mesh_arrays(py, generation.mesh), tokens_array(py, &generation.tokens), info))
+    }
+
+    /// In-paint (`tssr inpaint`): regenerate the faces of the mesh `source` (a path or
+    /// `(vertices, faces)`) that `region` (min x, y, z, max x, y, z: faces with a vertex inside) or
+    /// `faces` (face indices) selects as `new_faces` new ones, the others kept. Returns
+    /// ((vertices, faces), tokens, info).
+    #[pyo3(signature = (
+        source, new_faces, options, *, region=None, faces=None, up=String::from("y"),
+        max_input_faces=DEFAULT_MAX_FACES, progress=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn inpaint<'py>(
+        &self,
+        py: Python<'py>,
+        source: SourceArg<'py>,
+        new_faces: usize,
+        options: PyRef<'py, Options>,
+        region: Option<Vec<f64>>,
+        faces: Option<Vec<usize>>,
+        up: String,
+        max_input_faces: usize,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<Generated<'py>> {
+        let k = FaceCount::new(new_faces).map_err(|e| invalid(format!("new_faces: {e}")))?;
+        let up = up_axis(&up)?;
+        let opts = &options.0;
+        let region = match (region, faces) {
+            (Some(b), None) => Region::Box(region_box(&b)?),
+            (None, Some(f)) => Region::Faces(f),
+            _ => {
+                return Err(PyTypeError::new_err(
+                    "give one of region (a box: min x, y, z, max x, y, z) and faces (face indices)",
+                ))
+            }
+        };
+        let source = Source::new(source)?;
+        let ran = sampler::run(py, "inpaint", progress, self.model.network().step_reports(opts), |hook| {
+            let name = source.name();
+            let mesh = source.mesh(max_input_faces)?;
+            self.model
+                .inpaint(&mesh, up, &region, k, opts, opts.seed, hook)
+                .map_err(|e| model_error(e, name.as_deref()))
+        })?;
+        edit_result(py, ran, opts.seed)
+    }
+
+    /// Complete (`tssr generate --keep`): generate `faces` new faces that, with the mesh `keep` (a
+    /// path or `(vertices, faces)`, kept face for face), fit `source` (a point cloud with normals, or
+    /// a mesh standing for its surface). Returns ((vertices, faces), tokens, info).
+    #[pyo3(signature = (source, keep, faces, options, *, up=String::from("y"), max_input_faces=DEFAULT_MAX_FACES, progress=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn complete<'py>(
+        &self,
+        py: Python<'py>,
+        source: SourceArg<'py>,
+        keep: SourceArg<'py>,
+        faces: usize,
+        options: PyRef<'py, Options>,
+        up: String,
+        max_input_faces: usize,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<Generated<'py>> {
+        let count = FaceCount::new(faces).map_err(|e| invalid(format!("faces: {e}")))?;
+        let up = up_axis(&up)?;
+        let opts = &options.0;
+        self.model.check_faces(count).map_err(|e| model_error(e, Some("faces")))?;
+        let (source, keep) = (Source::new(source)?, Source::new(keep)?);
+        let ran = sampler::run(py, "complete", progress, self.model.network().step_reports(opts), |hook| {
+            // The CLI's `INPUT with KEEP: …`, of the files there are.
+            let names: Vec<String> = [source.name(), keep.name()].into_iter().flatten().collect();
+            let context = (!names.is_empty()).then(|| names.join(" with "));
+            let input = source.input(max_input_faces)?;
+            let kept = keep.mesh(max_input_faces)?;
+            let scan = match input {
+                Input::Points(c) => c,
+                // A mesh stands for its surface: a dense sample of it.
+                Input::Mesh(m) => sample_points(&m, 4 * self.model.config().points, opts.seed).map_err(mesh_error)?,
+            };
+            self.model
+                .complete(&scan, &kept, up, count, opts, opts.seed, hook)
+                .map_err(|e| model_error(e, context.as_deref()))
+        })?;
+        edit_result(py, ran, opts.seed)
     }
 }
 
-/// Where an input comes from.
-enum Source {
-    Path(PathBuf),
-    Input(Input),
+/// `region` (min x, y, z, max x, y, z) as a box, each min at most its max: the CLI's `--region`
+/// checks and messages.
+fn region_box(v: &[f64]) -> PyResult<Aabb> {
+    if !v.iter().all(|c| c.is_finite()) {
+        return Err(invalid("region: expected six finite numbers MINX,MINY,MINZ,MAXX,MAXY,MAXZ"));
+    }
+    if v.len() != 6 {
+        return Err(invalid(format!("region: expected six numbers MINX,MINY,MINZ,MAXX,MAXY,MAXZ, got {}", v.len())));
+    }
+    let (min, max) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+    if let Some(a) = (0..3).find(|&a| min[a] > max[a]) {
+        return Err(invalid(format!(
+            "region: the {} minimum {} is above its maximum {}",
+            ["x", "y", "z"][a],
+            min[a],
+            max[a]
+        )));
+    }
+    Ok(Aabb { min, max })
 }
 
-/// The sampler options of the CLI's flags (crates/cli/src/args/sampler.rs), None for each default,
-/// with the CLI's checks and messages (named as parameters, not flags).
-#[allow(clippy::too_many_arguments)]
-fn options(
-    steps: Option<usize>,
-    sigma: Option<f64>,
-    temperature: Option<f64>,
-    method: &str,
-    remask_invalid: Option<bool>,
-    face_grammar: Option<bool>,
-    early_stop: Option<bool>,
-    top_k: usize,
-    weld: Option<u32>,
-    manifold: Option<bool>,
-    seed: u64,
-) -> PyResult<SamplerOptions> {
-    let d = SamplerOptions::default();
-    let (method, default_steps) = match method.replace('_', "-").as_str() {
-        "hybrid" => (Method::Hybrid, d.steps),
-        "mask-only" => (Method::MaskOnly, d.steps),
-        "released" => (Method::Released, RELEASED_STEPS),
-        _ => return Err(invalid(format!("method must be \"hybrid\", \"mask-only\" or \"released\", got {method:?}"))),
-    };
-    let steps = steps.unwrap_or(default_steps);
-    if !(1..=MAX_STEPS).contains(&steps) {
-        return Err(invalid(format!("steps: {steps} is not in 1..={MAX_STEPS}")));
-    }
-    let sigma = sigma.unwrap_or(d.sigma);
-    if !sigma.is_finite() {
-        return Err(invalid(format!("sigma must be a finite number, got {sigma}")));
-    }
-    let temperature = temperature.unwrap_or(d.temperature);
-    if !(temperature.is_finite() && temperature >= 0.0) {
-        return Err(invalid(format!("temperature must be a finite number ≥ 0, got {temperature}")));
-    }
-    let weld = weld.unwrap_or(d.weld);
-    if weld > MAX_WELD {
-        return Err(invalid(format!("weld: {weld} is not in 0..={MAX_WELD}")));
-    }
-    Ok(SamplerOptions {
-        method,
-        steps,
-        sigma,
-        temperature,
-        remask_invalid: remask_invalid.unwrap_or(d.remask_invalid),
-        face_grammar: face_grammar.unwrap_or(d.face_grammar),
-        // Not a parameter yet: the CLI's default (off; `--edge-rule` measured no gain).
-        edge_rule: d.edge_rule,
-        early_stop: early_stop.unwrap_or(d.early_stop),
-        top_k,
-        seed,
-        weld,
-        manifold: manifold.unwrap_or(d.manifold),
-    })
+/// An edit's mesh, tokens (the result's tokenization) and info.
+fn edit_result(py: Python<'_>, ran: Ran<Edit>, seed: u64) -> PyResult<Generated<'_>> {
+    let edit = ran.value;
+    let info = PyDict::new(py);
+    info.set_item("kept_faces", edit.kept_faces)?;
+    info.set_item("new_faces", edit.new_faces())?;
+    info.set_item("new_asked", edit.new_asked)?;
+    info.set_item("collapsed", edit.collapsed)?;
+    info.set_item("non_manifold_dropped", edit.non_manifold_dropped)?;
+    info.set_item("steps", ran.steps)?;
+    info.set_item("seconds", ran.seconds)?;
+    info.set_item("seed", seed)?;
+    Ok((mesh_arrays(py, edit.mesh), tokens_array(py, &edit.tokens), info))
+}
+
+/// Tokens as an `(N, 9)` array.
+fn tokens_array<'py>(py: Python<'py>, tokens: &TokenSeq) -> Bound<'py, numpy::PyArray2<u32>> {
+    array(py, tokens.faces().copied().collect::<Vec<[u32; 9]>>())
 }

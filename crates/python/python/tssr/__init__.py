@@ -11,7 +11,11 @@ A mesh or a point cloud in, an N-face low-poly mesh out, on numpy arrays::
     mesh.save("scan-200.obj")                      # .obj, .ply or .glb
     mesh.to_trimesh()                              # when trimesh is installed
 
-The same seed gives the same file as ``tssr generate --seed``. The rest of the CLI's mesh tools are
+Editing: :meth:`Model.inpaint` regenerates a region of a mesh (``tssr inpaint``) and
+:meth:`Model.complete` completes a partial mesh to fit a scan (``tssr generate --keep``); both keep
+every other face exactly.
+
+The same seed gives the same file as the CLI's ``--seed``. The rest of the CLI's mesh tools are
 here too: :func:`read_mesh`, :func:`tokenize`, :func:`detokenize`, :func:`sample_points`,
 :func:`metrics` and :func:`shapes`.
 
@@ -170,13 +174,12 @@ def _describe(x: Any) -> str:
     return t.__name__ if t.__module__ == "builtins" else f"{t.__module__}.{t.__qualname__}"
 
 
-def _mesh_arrays(source: MeshSource, what: str = "mesh") -> Tuple[np.ndarray, np.ndarray]:
-    """``(vertices, faces)`` of a path (read and validated as the CLI reads inputs), a
-    ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``."""
+def _mesh_source(source: MeshSource, what: str = "mesh") -> Union[str, Tuple[np.ndarray, np.ndarray]]:
+    """A mesh for the native module: a path (``str``, read there) or ``(vertices, faces)`` arrays of
+    a pair or of an object with ``.vertices`` and ``.faces``."""
     src: Any = source  # dispatched on at run time
     if _is_path(src):
-        m = read_mesh(src)
-        return m.vertices, m.faces
+        return _path(src, what)
     if _is_mesh_like(src):
         return _vertices(src.vertices), _faces(src.faces)
     if _is_pair(src):
@@ -184,6 +187,113 @@ def _mesh_arrays(source: MeshSource, what: str = "mesh") -> Tuple[np.ndarray, np
     raise TypeError(
         f"{what} must be a path, a (vertices, faces) pair or a mesh with .vertices and .faces, got {_describe(source)}"
     )
+
+
+def _source(source: Source, what: str = "source") -> Union[str, Tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """A model input for the native module: a mesh as :func:`_mesh_source` gives it, or a
+    ``(P, 6)`` float32 points array."""
+    if isinstance(source, np.ndarray):
+        if source.dtype.kind not in "fiu":
+            raise InvalidInputError(f"points must be an array of numbers, got dtype {source.dtype}")
+        if source.ndim != 2 or source.shape[1] not in (3, 6):
+            raise InvalidInputError(f"points must have shape (P, 6) (x y z nx ny nz), got {source.shape}")
+        with np.errstate(over="ignore"):
+            return np.ascontiguousarray(source, dtype=np.float32)
+    if _is_path(source) or _is_mesh_like(source) or _is_pair(source):
+        return _mesh_source(source, what)
+    raise TypeError(
+        f"{what} must be a path, a (vertices, faces) pair, a (P, 6) points array or a mesh with "
+        f".vertices and .faces, got {_describe(source)}"
+    )
+
+
+def _mesh_arrays(source: MeshSource, what: str = "mesh") -> Tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` of a path (read and validated as the CLI reads inputs), a
+    ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``."""
+    m = _mesh_source(source, what)
+    if isinstance(m, str):
+        r = read_mesh(m)
+        return r.vertices, r.faces
+    return m
+
+
+def _face_count(value: Any, name: str) -> int:
+    """A face count (N or K): an integer ≥ 1, with the CLI's message for 0."""
+    n = _int(value, name, lo=0)
+    if n == 0:
+        raise InvalidInputError(f"{name}: the face count must be at least 1")
+    return n
+
+
+def _region(region: Any) -> List[float]:
+    """``region`` as a list of floats (the native module checks it is six finite numbers, each min
+    at most its max, with the CLI's messages)."""
+    a = np.asarray(region)
+    if a.ndim != 1 or a.dtype.kind not in "fiu":
+        raise TypeError(f"region must be six numbers (min x, y, z, max x, y, z), got {_describe(region)}")
+    return [float(c) for c in a]
+
+
+def _face_list(faces: Any) -> List[int]:
+    """``faces`` (a sequence of face indices) as a list of ints ≥ 0."""
+    a = np.asarray(faces)
+    if a.ndim != 1 or (a.size and a.dtype.kind not in "iu"):
+        raise TypeError(f"faces must be a sequence of face indices (integers), got {_describe(faces)}")
+    indices = [int(f) for f in a]
+    for f in indices:
+        if f < 0:
+            raise InvalidInputError(f"faces: {f} is not a face index (a whole number ≥ 0)")
+    return indices
+
+
+def _options(
+    *,
+    steps: Any,
+    seed: Any,
+    temperature: Any,
+    sigma: Any,
+    method: Any,
+    weld: Any,
+    manifold: Any,
+    remask_invalid: Any,
+    face_grammar: Any,
+    early_stop: Any,
+    top_k: Any,
+) -> _tssr.SamplerOptions:
+    """The sampler keywords of :meth:`Model.generate`, :meth:`Model.inpaint` and
+    :meth:`Model.complete`, checked (the CLI's messages) as native sampler options."""
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string, got {_describe(method)}")
+    return _tssr.SamplerOptions(
+        steps=_opt_int(steps, "steps", 1, 10_000),
+        sigma=_opt_float(sigma, "sigma"),
+        temperature=_opt_float(temperature, "temperature"),
+        method=method,
+        remask_invalid=_opt_bool(remask_invalid, "remask_invalid"),
+        face_grammar=_opt_bool(face_grammar, "face_grammar"),
+        early_stop=_opt_bool(early_stop, "early_stop"),
+        top_k=_int(top_k, "top_k"),
+        weld=_opt_int(weld, "weld", 0, 8),
+        manifold=_opt_bool(manifold, "manifold"),
+        seed=_int(seed, "seed", 0, _U64_MAX),
+    )
+
+
+def _run_args(up: Any, max_input_faces: Any, progress: Any) -> Dict[str, Any]:
+    """The keywords every model run takes besides the sampler's, checked."""
+    if not isinstance(up, str):
+        raise TypeError(f"up must be a string, got {_describe(up)}")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be callable, got {_describe(progress)}")
+    return {"up": up, "max_input_faces": _int(max_input_faces, "max_input_faces"), "progress": progress}
+
+
+def _result(out: Tuple[Tuple[np.ndarray, np.ndarray], np.ndarray, Dict[str, Any]]) -> Mesh:
+    """A native run's ``((vertices, faces), tokens, info)`` as a :class:`Mesh` (``tokens`` in its
+    metadata)."""
+    (v, f), tokens, info = out
+    info["tokens"] = tokens
+    return Mesh(v, f, info)
 
 
 # --- meshes ----------------------------------------------------------------------------------------
@@ -197,7 +307,8 @@ class Mesh:
         faces: ``(F, 3) uint32`` vertex indices of the triangles.
         metadata: what made the mesh; for :meth:`Model.generate`: ``faces_asked``,
             ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``seconds``, ``seed`` and
-            ``tokens`` (``(N, 9) uint32``, the sampler's output).
+            ``tokens`` (``(N, 9) uint32``, the sampler's output); for :meth:`Model.inpaint` and
+            :meth:`Model.complete`: see there.
 
     The constructor converts any array-likes of the right shape (e.g. trimesh's float64 / int64
     arrays) and raises ``ValueError`` for others; coordinates and indices are checked where the mesh
@@ -251,8 +362,8 @@ def read_points(path: PathLike) -> np.ndarray:
 
 
 class Model:
-    """A model loaded by :func:`load`. Thread-safe: several threads may call :meth:`generate` at once
-    (each releases the GIL while it runs)."""
+    """A model loaded by :func:`load`. Thread-safe: several threads may call :meth:`generate`,
+    :meth:`inpaint` and :meth:`complete` at once (each releases the GIL while it runs)."""
 
     __slots__ = ("_inner", "_config")
 
@@ -348,54 +459,136 @@ class Model:
 
         The GIL is released while the model runs.
         """
-        if progress is not None and not callable(progress):
-            raise TypeError(f"progress must be callable, got {_describe(progress)}")
-        if not isinstance(method, str) or not isinstance(up, str):
-            raise TypeError("method and up must be strings")
-        n = _int(faces, "faces", lo=0)
-        if n == 0:
-            raise InvalidInputError("faces: the face count must be at least 1")
-        given: Dict[str, Any] = {}
-        src: Any = source  # dispatched on at run time
-        if _is_path(src):
-            given["path"] = _path(src, "source")
-        elif _is_mesh_like(src):
-            given["vertices"], given["faces_of"] = _vertices(src.vertices), _faces(src.faces)
-        elif _is_pair(src):
-            given["vertices"], given["faces_of"] = _vertices(src[0]), _faces(src[1])
-        elif isinstance(src, np.ndarray):
-            a = src
-            if a.dtype.kind not in "fiu":
-                raise InvalidInputError(f"points must be an array of numbers, got dtype {a.dtype}")
-            if a.ndim != 2 or a.shape[1] not in (3, 6):
-                raise InvalidInputError(f"points must have shape (P, 6) (x y z nx ny nz), got {a.shape}")
-            with np.errstate(over="ignore"):
-                given["points"] = np.ascontiguousarray(a, dtype=np.float32)
-        else:
-            raise TypeError(
-                "source must be a path, a (vertices, faces) pair, a (P, 6) points array or a mesh with "
-                f".vertices and .faces, got {_describe(source)}"
-            )
-        (v, f), tokens, info = self._inner.generate(
-            n,
-            up=up,
-            steps=_opt_int(steps, "steps", 1, 10_000),
-            sigma=_opt_float(sigma, "sigma"),
-            temperature=_opt_float(temperature, "temperature"),
-            method=method,
-            remask_invalid=_opt_bool(remask_invalid, "remask_invalid"),
-            face_grammar=_opt_bool(face_grammar, "face_grammar"),
-            early_stop=_opt_bool(early_stop, "early_stop"),
-            top_k=_int(top_k, "top_k"),
-            weld=_opt_int(weld, "weld", 0, 8),
-            manifold=_opt_bool(manifold, "manifold"),
-            seed=_int(seed, "seed", 0, _U64_MAX),
-            max_input_faces=_int(max_input_faces, "max_input_faces"),
-            progress=progress,
-            **given,
+        run = _run_args(up, max_input_faces, progress)
+        n = _face_count(faces, "faces")
+        options = _options(
+            steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
+            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
+            early_stop=early_stop, top_k=top_k,
         )
-        info["tokens"] = tokens
-        return Mesh(v, f, info)
+        return _result(self._inner.generate(_source(source), n, options, **run))
+
+    def inpaint(
+        self,
+        mesh: MeshSource,
+        new_faces: int,
+        *,
+        region: Optional[Sequence[float]] = None,
+        faces: Optional[Sequence[int]] = None,
+        steps: Optional[int] = None,
+        seed: int = 0,
+        temperature: Optional[float] = None,
+        sigma: Optional[float] = None,
+        method: str = "hybrid",
+        up: str = "y",
+        weld: Optional[int] = None,
+        manifold: Optional[bool] = None,
+        remask_invalid: Optional[bool] = None,
+        face_grammar: Optional[bool] = None,
+        early_stop: Optional[bool] = None,
+        top_k: int = 0,
+        max_input_faces: int = _tssr.DEFAULT_MAX_FACES,
+        progress: Optional[Callable[[int, int], Any]] = None,
+    ) -> Mesh:
+        """Regenerate a region of ``mesh`` as ``new_faces`` new faces, every other face kept exactly
+        (``tssr inpaint``; docs/method.md §5.3).
+
+        Args:
+            mesh: a path, a ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``
+                (a :class:`Mesh`, a ``trimesh.Trimesh``).
+            new_faces: K, the faces to generate for the region (the model's limit,
+                :attr:`max_faces`, counts the kept faces too).
+            region: the box to regenerate, ``(min_x, min_y, min_z, max_x, max_y, max_z)`` in the
+                mesh's own coordinates: every face with a vertex inside it (bounds included).
+            faces: or the faces to regenerate: indices into ``mesh``'s faces (from 0; repeats count
+                once). Give exactly one of ``region`` and ``faces``.
+            steps, seed, temperature, sigma, method, up, weld, manifold, remask_invalid,
+            face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
+                seed seeds the sampler and the point sampling, as ``tssr inpaint --seed``).
+
+        Returns:
+            The mesh: the kept faces first, exactly as ``mesh`` had them (vertex positions bit for
+            bit, face and corner order), then the new faces. Its :attr:`Mesh.metadata` has
+            ``kept_faces``, ``new_faces`` (in the result), ``new_asked`` (K), ``collapsed`` and
+            ``non_manifold_dropped`` (new faces dropped: their vertices merged; they would give an
+            edge a third face or repeat a face), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
+            result's tokenization, ``(F, 9) uint32``). The same seed gives the same file as
+            ``tssr inpaint --seed``.
+
+        Raises:
+            TypeError: neither or both of ``region`` and ``faces``, or one of the wrong kind.
+            ValueError: (:class:`InvalidInputError`) a region that selects no face or every face, a
+                box whose minimum is above its maximum, a face index out of range, K = 0, kept and
+                new faces beyond the model's limit, ``method="released"`` (it cannot edit), and what
+                :meth:`generate` refuses.
+            FileNotFoundError, OSError, KeyboardInterrupt, GenerationError: as :meth:`generate`.
+        """
+        run = _run_args(up, max_input_faces, progress)
+        k = _face_count(new_faces, "new_faces")
+        options = _options(
+            steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
+            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
+            early_stop=early_stop, top_k=top_k,
+        )
+        # Neither or both of region and faces: the native module's TypeError.
+        box = None if region is None else _region(region)
+        indices = None if faces is None else _face_list(faces)
+        return _result(self._inner.inpaint(_mesh_source(mesh), k, options, region=box, faces=indices, **run))
+
+    def complete(
+        self,
+        source: Source,
+        keep: MeshSource,
+        faces: int,
+        *,
+        steps: Optional[int] = None,
+        seed: int = 0,
+        temperature: Optional[float] = None,
+        sigma: Optional[float] = None,
+        method: str = "hybrid",
+        up: str = "y",
+        weld: Optional[int] = None,
+        manifold: Optional[bool] = None,
+        remask_invalid: Optional[bool] = None,
+        face_grammar: Optional[bool] = None,
+        early_stop: Optional[bool] = None,
+        top_k: int = 0,
+        max_input_faces: int = _tssr.DEFAULT_MAX_FACES,
+        progress: Optional[Callable[[int, int], Any]] = None,
+    ) -> Mesh:
+        """Complete a partial mesh: generate ``faces`` new faces that, with ``keep`` (kept face for
+        face), fit ``source`` (``tssr generate --keep``; docs/method.md §5.3).
+
+        Args:
+            source: the whole shape as :meth:`generate` takes it: a point cloud with normals (a
+                scan; a path or a ``(P, 6)`` array), or a mesh (standing for its surface: a dense
+                sample of it).
+            keep: the partial mesh to keep, in the same coordinates as ``source``: a path, a
+                ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``.
+            faces: K, the new faces (the model's limit, :attr:`max_faces`, counts the kept faces too).
+            steps, seed, temperature, sigma, method, up, weld, manifold, remask_invalid,
+            face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
+                (``max_input_faces`` applies to both meshes).
+
+        Returns:
+            The mesh: ``keep``'s faces first, exactly as it had them (without unreferenced
+            vertices), then the new faces, with the metadata of :meth:`inpaint`. The same seed gives
+            the same file as ``tssr generate --keep --seed``.
+
+        Raises:
+            ValueError: (:class:`InvalidInputError`) a point cloud without normals, kept and new
+                faces beyond the model's limit, ``method="released"``, and what :meth:`generate`
+                refuses.
+            FileNotFoundError, OSError, KeyboardInterrupt, GenerationError: as :meth:`generate`.
+        """
+        run = _run_args(up, max_input_faces, progress)
+        n = _face_count(faces, "faces")
+        options = _options(
+            steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
+            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
+            early_stop=early_stop, top_k=top_k,
+        )
+        return _result(self._inner.complete(_source(source), _mesh_source(keep, "keep"), n, options, **run))
 
 
 def load(checkpoint: Optional[PathLike] = None, device: str = "auto") -> Model:

@@ -1,7 +1,7 @@
 """Type stub of the native module ``tssr._tssr`` (crates/python/src). Use the package ``tssr``:
 it checks arguments and wraps these functions; they take C-contiguous float32 / uint32 arrays."""
 
-from typing import Callable, Dict, List, Optional, Tuple, final
+from typing import Callable, Dict, List, Optional, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -13,6 +13,7 @@ __all__ = [
     "DEFAULT_MAX_FACES",
     "BUILTIN_NAME",
     "Model",
+    "SamplerOptions",
     "load",
     "read_mesh",
     "read_points",
@@ -31,6 +32,29 @@ BUILTIN_NAME: str
 
 _F32 = npt.NDArray[np.float32]
 _U32 = npt.NDArray[np.uint32]
+# A model input: a path, (vertices, faces), or (P, 6) points with normals.
+_Source = Union[str, Tuple[_F32, _U32], _F32]
+_Mesh = Union[str, Tuple[_F32, _U32]]
+_Progress = Optional[Callable[[int, int], object]]
+_Result = Tuple[Tuple[_F32, _U32], _U32, Dict[str, object]]
+
+@final
+class SamplerOptions:
+    def __new__(
+        cls,
+        *,
+        steps: Optional[int] = None,
+        sigma: Optional[float] = None,
+        temperature: Optional[float] = None,
+        method: str = ...,
+        remask_invalid: Optional[bool] = None,
+        face_grammar: Optional[bool] = None,
+        early_stop: Optional[bool] = None,
+        top_k: int = 0,
+        weld: Optional[int] = None,
+        manifold: Optional[bool] = None,
+        seed: int = 0,
+    ) -> SamplerOptions: ...
 
 @final
 class Model:
@@ -45,27 +69,37 @@ class Model:
     def config_json(self) -> str: ...
     def generate(
         self,
+        source: _Source,
         faces: int,
+        options: SamplerOptions,
         *,
-        path: Optional[str] = None,
-        vertices: Optional[_F32] = None,
-        faces_of: Optional[_U32] = None,
-        points: Optional[_F32] = None,
         up: str = ...,
-        steps: Optional[int] = None,
-        sigma: Optional[float] = None,
-        temperature: Optional[float] = None,
-        method: str = ...,
-        remask_invalid: Optional[bool] = None,
-        face_grammar: Optional[bool] = None,
-        early_stop: Optional[bool] = None,
-        top_k: int = 0,
-        weld: Optional[int] = None,
-        manifold: Optional[bool] = None,
-        seed: int = 0,
         max_input_faces: int = ...,
-        progress: Optional[Callable[[int, int], object]] = None,
-    ) -> Tuple[Tuple[_F32, _U32], _U32, Dict[str, object]]: ...
+        progress: _Progress = None,
+    ) -> _Result: ...
+    def inpaint(
+        self,
+        source: _Mesh,
+        new_faces: int,
+        options: SamplerOptions,
+        *,
+        region: Optional[List[float]] = None,
+        faces: Optional[List[int]] = None,
+        up: str = ...,
+        max_input_faces: int = ...,
+        progress: _Progress = None,
+    ) -> _Result: ...
+    def complete(
+        self,
+        source: _Source,
+        keep: _Mesh,
+        faces: int,
+        options: SamplerOptions,
+        *,
+        up: str = ...,
+        max_input_faces: int = ...,
+        progress: _Progress = None,
+    ) -> _Result: ...
 
 def load(checkpoint: Optional[str] = None, device: str = ...) -> Model: ...
 def read_mesh(path: str, max_faces: int = ...) -> Tuple[_F32, _U32]: ...
