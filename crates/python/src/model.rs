@@ -14,7 +14,7 @@ use tssr_mesh::io::Input;
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{FaceCount, TokenSeq, UpAxis};
 use tssr_mesh::MeshError;
-use tssr_model::{Condition, DeviceChoice, Edit, Region};
+use tssr_model::{Condition, DeviceChoice, Edit, EditOptions, Region};
 
 use crate::convert::{array, mesh_arrays, MeshArrays, Source, SourceArg};
 use crate::errors::{invalid, mesh_error, model_error, os_error, CheckpointError, GenerationError};
@@ -205,7 +205,7 @@ impl Model {
             let name = source.name();
             let mesh = source.mesh(max_input_faces)?;
             self.model
-                .inpaint(&mesh, up, &region, k, opts, opts.seed, hook)
+                .inpaint(&mesh, &region, k, &EditOptions { up, sampler: *opts, point_seed: opts.seed }, hook)
                 .map_err(|e| model_error(e, name.as_deref()))
         })?;
         edit_result(py, ran, opts.seed)
@@ -244,7 +244,7 @@ impl Model {
                 Input::Mesh(m) => sample_points(&m, 4 * self.model.config().points, opts.seed).map_err(mesh_error)?,
             };
             self.model
-                .complete(&scan, &kept, up, count, opts, opts.seed, hook)
+                .complete(&scan, &kept, count, &EditOptions { up, sampler: *opts, point_seed: opts.seed }, hook)
                 .map_err(|e| model_error(e, context.as_deref()))
         })?;
         edit_result(py, ran, opts.seed)
