@@ -54,6 +54,15 @@ impl FaceGrammar {
     /// corner; `None` if no combination there is accepted. `logp` holds the 9 tokens' rows of
     /// log-probabilities (each over the V bins), in token order.
     pub fn best_face(&self, logp: &[&[f32]]) -> Option<([u32; TOKENS_PER_FACE], f32)> {
+        self.best_face_where(logp, |_| true)
+    }
+
+    /// [`FaceGrammar::best_face`] among the faces that `also` accepts too (e.g. the edge rule's).
+    pub fn best_face_where(
+        &self,
+        logp: &[&[f32]],
+        also: impl Fn(&[u32; TOKENS_PER_FACE]) -> bool,
+    ) -> Option<([u32; TOKENS_PER_FACE], f32)> {
         if logp.len() != TOKENS_PER_FACE {
             return None;
         }
@@ -69,8 +78,9 @@ impl FaceGrammar {
                     if best.is_some_and(|(_, s)| score <= s) {
                         break;
                     }
-                    if self.accepts_vertices(a, b, c) {
-                        best = Some(([a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]], score));
+                    let face = [a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]];
+                    if self.accepts_vertices(a, b, c) && also(&face) {
+                        best = Some((face, score));
                     }
                 }
             }

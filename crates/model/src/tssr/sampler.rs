@@ -150,12 +150,7 @@ fn decode_row(row: &[f32], temperature: f64, rng: &mut impl Rng) -> u32 {
 /// The new faces of `tokens` (9 per face) that cannot survive decoding: a repeated vertex, or the
 /// same vertex set as a kept face or an earlier new one. Kept faces are never returned.
 fn invalid_faces(tokens: &[u32], canvas: &Canvas) -> Vec<usize> {
-    let vertex_set = |f: usize| {
-        let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
-        let mut v: [[u32; 3]; 3] = [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]];
-        v.sort_unstable();
-        v
-    };
+    let vertex_set = |f: usize| Taken::set_of(&tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE]);
     let n = canvas.faces().get();
     let mut seen: std::collections::HashSet<_> = (0..n).filter(|&f| canvas.is_kept(f)).map(vertex_set).collect();
     let mut bad = Vec::new();
@@ -168,31 +163,83 @@ fn invalid_faces(tokens: &[u32], canvas: &Canvas) -> Vec<usize> {
     bad
 }
 
-/// The new faces of `tokens` that would give an edge a third face, taking the kept faces first and
-/// then the new ones (not in `skip`) in order of their tokens' mean confidence `p`, most confident
-/// first; edges join exactly equal vertices.
-fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize], canvas: &Canvas) -> Vec<usize> {
-    let n = tokens.len() / TOKENS_PER_FACE;
-    let mean = |f: usize| p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].iter().sum::<f32>();
-    let (kept, mut order): (Vec<usize>, Vec<usize>) =
-        (0..n).filter(|f| !skip.contains(f)).partition(|&f| canvas.is_kept(f));
-    order.sort_by(|&a, &b| mean(b).total_cmp(&mean(a)).then(a.cmp(&b)));
-    let mut count: std::collections::HashMap<([u32; 3], [u32; 3]), u8> = std::collections::HashMap::new();
-    let mut bad = Vec::new();
-    for f in kept.into_iter().chain(order) {
-        let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
-        let v = |k: usize| [t[3 * k], t[3 * k + 1], t[3 * k + 2]];
-        let edges = [(v(0), v(1)), (v(1), v(2)), (v(2), v(0))].map(|(a, b)| if a < b { (a, b) } else { (b, a) });
-        if !canvas.is_kept(f) && edges.iter().any(|e| count.get(e).copied().unwrap_or(0) >= 2) {
-            bad.push(f);
-            continue;
+/// A face's three vertices (z, y, x bins) from its 9 tokens.
+fn corners(t: &[u32]) -> [[u32; 3]; 3] {
+    [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]]
+}
+
+/// Faces taken so far, for the edge rule: how many use each edge (between exactly equal vertices),
+/// and their vertex sets.
+#[derive(Default)]
+struct Taken {
+    edges: std::collections::HashMap<([u32; 3], [u32; 3]), u8>,
+    sets: std::collections::HashSet<[[u32; 3]; 3]>,
+}
+
+impl Taken {
+    fn edge_keys(t: &[u32]) -> [([u32; 3], [u32; 3]); 3] {
+        let v = corners(t);
+        [(v[0], v[1]), (v[1], v[2]), (v[2], v[0])].map(|(a, b)| if a < b { (a, b) } else { (b, a) })
+    }
+    fn set_of(t: &[u32]) -> [[u32; 3]; 3] {
+        let mut v = corners(t);
+        v.sort_unstable();
+        v
+    }
+    /// Whether `t` would give no edge a third face.
+    fn has_room(&self, t: &[u32]) -> bool {
+        Taken::edge_keys(t).iter().all(|e| self.edges.get(e).copied().unwrap_or(0) < 2)
+    }
+    /// Whether `t` has the vertex set of a taken face.
+    fn repeats(&self, t: &[u32]) -> bool {
+        self.sets.contains(&Taken::set_of(t))
+    }
+    fn take(&mut self, t: &[u32]) {
+        for e in Taken::edge_keys(t) {
+            *self.edges.entry(e).or_insert(0) += 1;
         }
-        for e in edges {
-            *count.entry(e).or_insert(0) += 1;
+        self.sets.insert(Taken::set_of(t));
+    }
+}
+
+/// The order in which the edge rule takes faces: the kept faces first, then the new ones (not in
+/// `skip`) by their tokens' mean confidence `p`, most confident first.
+fn edge_rule_order(n: usize, p: &[f32], skip: &[usize], canvas: &Canvas) -> Vec<usize> {
+    let mean = |f: usize| p[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE].iter().sum::<f32>();
+    let (mut kept, mut new): (Vec<usize>, Vec<usize>) =
+        (0..n).filter(|f| !skip.contains(f)).partition(|&f| canvas.is_kept(f));
+    new.sort_by(|&a, &b| mean(b).total_cmp(&mean(a)).then(a.cmp(&b)));
+    kept.append(&mut new);
+    kept
+}
+
+/// The new faces of `tokens` that would give an edge a third face, taking faces in
+/// [`edge_rule_order`].
+fn overfull_edge_faces(tokens: &[u32], p: &[f32], skip: &[usize], canvas: &Canvas) -> Vec<usize> {
+    let mut taken = Taken::default();
+    let mut bad = Vec::new();
+    for f in edge_rule_order(tokens.len() / TOKENS_PER_FACE, p, skip, canvas) {
+        let t = &tokens[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
+        if !canvas.is_kept(f) && !taken.has_room(t) {
+            bad.push(f);
+        } else {
+            taken.take(t);
         }
     }
     bad.sort_unstable();
     bad
+}
+
+/// The 9 rows of log-probabilities of face `f` under the logits `l` (`[S, V]` row-major).
+fn face_log_probs(l: &[f32], f: usize, v: usize) -> Vec<Vec<f32>> {
+    (0..TOKENS_PER_FACE)
+        .map(|j| {
+            let row = &l[(f * TOKENS_PER_FACE + j) * v..][..v];
+            let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lse = m + row.iter().map(|&x| (x - m).exp()).sum::<f32>().ln();
+            row.iter().map(|&x| x - lse).collect()
+        })
+        .collect()
 }
 
 /// Replace each new face of `z` that `grammar` refuses by the most likely face it accepts under the
@@ -202,18 +249,31 @@ fn commit_valid_faces(z: &mut [u32], l: &[f32], v: usize, grammar: FaceGrammar, 
         if canvas.is_kept(f) || grammar.accepts(face) {
             continue;
         }
-        let rows: Vec<Vec<f32>> = (0..TOKENS_PER_FACE)
-            .map(|j| {
-                let row = &l[(f * TOKENS_PER_FACE + j) * v..][..v];
-                let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let lse = m + row.iter().map(|&x| (x - m).exp()).sum::<f32>().ln();
-                row.iter().map(|&x| x - lse).collect()
-            })
-            .collect();
+        let rows = face_log_probs(l, f, v);
         let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
         if let Some((best, _)) = grammar.best_face(&refs) {
             face.copy_from_slice(&best);
         }
+    }
+}
+
+/// The edge rule where re-masking cannot act (the last step re-masks nothing): faces are taken in
+/// [`edge_rule_order`]; a new face that would give an edge a third face or repeat a taken face
+/// becomes the likeliest face `grammar` accepts that does neither (under the logits `l`), where the
+/// candidates hold one; else it stays, for decoding and the manifold filter to drop.
+fn commit_edge_valid_faces(z: &mut [u32], l: &[f32], v: usize, grammar: FaceGrammar, p: &[f32], canvas: &Canvas) {
+    let mut taken = Taken::default();
+    for f in edge_rule_order(z.len() / TOKENS_PER_FACE, p, &[], canvas) {
+        let face = &mut z[f * TOKENS_PER_FACE..(f + 1) * TOKENS_PER_FACE];
+        if !canvas.is_kept(f) && (!taken.has_room(face) || taken.repeats(face)) {
+            let rows = face_log_probs(l, f, v);
+            let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+            match grammar.best_face_where(&refs, |c| taken.has_room(c) && !taken.repeats(c)) {
+                Some((best, _)) => face.copy_from_slice(&best),
+                None => continue,
+            }
+        }
+        taken.take(face);
     }
 }
 
@@ -355,6 +415,10 @@ pub fn sample_canvas(
                 // Line 3: re-mask where p < σ, the least confident first, at most `cap` (with
                 // `remask_invalid`, the tokens of faces that cannot be decoded count as p = −1).
                 let mut p: Vec<f32> = phi.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect();
+                if edge_rule && opts.face_grammar && cap == 0 {
+                    // Nothing can be re-masked now: the edge rule commits faces that obey it instead.
+                    commit_edge_valid_faces(&mut z, &lu, v, FaceGrammar::new(opts.weld), &p, canvas);
+                }
                 if opts.remask_invalid {
                     let mut bad = invalid_faces(&z, canvas);
                     if edge_rule {
@@ -545,6 +609,32 @@ mod tests {
         let p: Vec<f32> = order.iter().flat_map(|f| [if *f == faces[2] { 0.5 } else { 0.9 }; 9]).collect();
         let third = order.iter().position(|f| *f == faces[2]).unwrap();
         assert_eq!(overfull_edge_faces(&tokens, &p, &[], &kept), [third]);
+    }
+
+    /// In the last step the edge rule cannot re-mask: the least confident face on a full edge is
+    /// replaced by its likeliest accepted face whose edges have room (here one token away).
+    #[test]
+    fn the_last_step_commits_faces_that_obey_the_edge_rule() {
+        let faces: [[u32; 9]; 3] =
+            [[0, 0, 0, 0, 0, 9, 0, 9, 0], [0, 0, 0, 0, 0, 9, 9, 0, 0], [0, 0, 0, 0, 0, 9, 5, 5, 5]];
+        let v = 16;
+        let mut z: Vec<u32> = faces.concat();
+        // Every token's own bin is the likeliest, the next bin up second.
+        let mut l = vec![0.0f32; z.len() * v];
+        for (i, &t) in z.iter().enumerate() {
+            l[i * v + t as usize] = 5.0;
+            l[i * v + (t as usize + 1) % v] = 4.0;
+        }
+        let mut p = vec![0.9f32; z.len()];
+        p[18..].fill(0.2);
+        let blank = Canvas::blank(FaceCount::new(3).unwrap());
+        assert_eq!(overfull_edge_faces(&z, &p, &[], &blank), [2]);
+        commit_edge_valid_faces(&mut z, &l, v, FaceGrammar::new(1), &p, &blank);
+        assert_eq!(overfull_edge_faces(&z, &p, &[], &blank), Vec::<usize>::new());
+        assert_eq!(&z[..18], &faces[..2].concat()[..], "the confident faces stay");
+        let changed = z[18..].iter().zip(&faces[2]).filter(|(a, b)| a != b).count();
+        assert_eq!(changed, 1, "{:?}", &z[18..]);
+        assert!(FaceGrammar::new(1).accepts(&z[18..]));
     }
 
     #[test]
