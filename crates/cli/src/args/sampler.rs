@@ -37,7 +37,8 @@ pub struct SamplerArgs {
     #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
     pub remask_invalid: bool,
     /// With --remask-invalid, also re-mask the faces that would give an edge a third face, keeping
-    /// the most confident two (hybrid; an addition to Algorithm 2): true or false.
+    /// the most confident two; in the last step (nothing re-masked) replace them by the likeliest
+    /// grammar-valid face whose edges have room (hybrid; an addition to Algorithm 2): true or false.
     #[arg(long, default_value_t = SamplerOptions::default().edge_rule, action = clap::ArgAction::Set)]
     pub edge_rule: bool,
     /// Commit whole faces the face grammar accepts (hybrid; an addition to Algorithm 2): each face

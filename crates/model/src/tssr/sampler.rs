@@ -59,7 +59,9 @@ pub struct SamplerOptions {
     /// Hybrid, with `remask_invalid`: the edge rule between faces. The faces of z are taken in order
     /// of confidence (mean φ of their tokens, most confident first); a face that would give an edge
     /// (between exactly equal vertices) a third face is re-masked like an invalid one, so that its
-    /// positions get another draw. An addition to Algorithm 2 (off = the faces as decoded).
+    /// positions get another draw. In the last step, where nothing can be re-masked, such a face
+    /// becomes instead the likeliest face the grammar accepts whose edges have room and that repeats
+    /// no face (with `face_grammar`). An addition to Algorithm 2 (off = the faces as decoded).
     pub edge_rule: bool,
     /// Hybrid: stop after a step that re-masks nothing (the refiner and φ accept every token), before
     /// T steps. Off = exactly T steps, as Algorithm 2.
