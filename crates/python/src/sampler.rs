@@ -85,7 +85,7 @@ impl Options {
             temperature,
             remask_invalid: remask_invalid.unwrap_or(d.remask_invalid),
             face_grammar: face_grammar.unwrap_or(d.face_grammar),
-            // Not a parameter yet: the CLI's default (off; `--edge-rule` measured no gain).
+            // Not a parameter yet: the CLI's default (on since the last-step commit; weights/README.md).
             edge_rule: d.edge_rule,
             early_stop: early_stop.unwrap_or(d.early_stop),
             top_k,

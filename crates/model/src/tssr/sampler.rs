@@ -91,8 +91,10 @@ impl Default for SamplerOptions {
             temperature: 1.0,
             remask_invalid: true,
             face_grammar: true,
-            // No gain on 64 validation shapes (median F1 0.268 → 0.278, mean 0.305 → 0.301, docs/results.md).
-            edge_rule: false,
+            // With the last step's commit, on 64 validation shapes (stage-4 model): median F1 0.331 →
+            // 0.375, outputs without a non-manifold edge 9 % → 27 %, faces out / asked 0.89 → 0.96
+            // (weights/README.md); re-masking alone had shown no gain on the stage-2 model.
+            edge_rule: true,
             early_stop: true,
             top_k: 0,
             seed: 0,
