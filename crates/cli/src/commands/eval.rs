@@ -13,6 +13,7 @@ use tssr_model::{EditTask, Model};
 
 use crate::args::input::Up;
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
+use crate::report::edit::EditReport;
 use crate::report::Report;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -130,7 +131,13 @@ pub fn run(a: Args) -> Result<()> {
     };
     if let Some((task, name)) = edit {
         let title = format!("{} {name} on {}{steps}", a.label, a.data);
-        let md = crate::report::edit::evaluate_edits(&model, &cases, task, &opts, &a.out, !a.no_renders, &title)?;
+        let md = crate::report::edit::evaluate_edits(
+            &model,
+            &cases,
+            task,
+            &opts,
+            &EditReport { dir: &a.out, renders: !a.no_renders, label: &a.label, title: &title },
+        )?;
         println!("{md}");
         eprintln!("wrote {}/{{edit.md, edit.csv, edit.json, *.obj, *.png}}", a.out.display());
         return Ok(());

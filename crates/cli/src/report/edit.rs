@@ -62,17 +62,29 @@ struct EditJson<'a> {
     rows: &'a [EditRow],
 }
 
-/// Run `task` on every case (case `i` seeded by `i`), writing each case's files into `dir`, then the
-/// set's; returns the Markdown.
+/// Where and how an edit evaluation's report is written.
+#[derive(Clone, Copy)]
+pub struct EditReport<'a> {
+    /// The report directory.
+    pub dir: &'a Path,
+    /// Write a PNG per case.
+    pub renders: bool,
+    /// The method's name (in edit.json).
+    pub label: &'a str,
+    /// The Markdown's title.
+    pub title: &'a str,
+}
+
+/// Run `task` on every case (case `i` seeded by `i`), writing each case's files, then the set's, as
+/// `report` says; returns the Markdown.
 pub fn evaluate_edits(
     model: &Model,
     cases: &[Case],
     task: EditTask,
     opts: &EvalOptions,
-    dir: &Path,
-    renders: bool,
-    title: &str,
+    report: &EditReport<'_>,
 ) -> Result<String> {
+    let EditReport { dir, renders, label, title } = *report;
     crate::commands::create_dir(dir)?;
     let mut rows = Vec::with_capacity(cases.len());
     for (i, case) in cases.iter().enumerate() {
@@ -107,7 +119,6 @@ pub fn evaluate_edits(
         rows.push(o.row);
     }
     let summary = Summaries::of(&rows);
-    let label = "tssr";
     let json = EditJson { label, task, settings: opts, summary: &summary, rows: &rows };
     write(&dir.join("edit.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     write(&dir.join("edit.csv"), csv(&rows).as_bytes())?;
