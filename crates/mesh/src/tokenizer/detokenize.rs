@@ -6,13 +6,15 @@ use std::collections::{HashMap, HashSet};
 use crate::mesh::Mesh;
 
 use super::encode::rotate_min_first;
+use super::grammar::collinear;
 use super::vocab::Vocab;
 
 /// Options of the detokenizer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DecodeOptions {
     /// Merge vertices within this many bins (Chebyshev distance on the grid) before dropping
-    /// degenerate faces. 0 is the exact detokenizer.
+    /// degenerate faces (with welding, also those it leaves collinear on the grid). 0 is the exact
+    /// detokenizer.
     pub weld: u32,
 }
 
@@ -81,6 +83,18 @@ pub fn detokenize(tokens: &[u32], vocab: Vocab, opts: &DecodeOptions) -> Mesh {
     for f in faces {
         let [a, b, c] = f.map(|i| index[target[i as usize] as usize]);
         if a == b || b == c || a == c {
+            continue;
+        }
+        // Welding can also move a face's corners onto one line of the grid: then it has no area and
+        // is dropped like a collapsed one. (The exact detokenizer keeps such faces, as the tokenizer
+        // does, so that tokens → mesh → tokens is the identity.)
+        if opts.weld > 0
+            && collinear(
+                cells[reps[a as usize] as usize],
+                cells[reps[b as usize] as usize],
+                cells[reps[c as usize] as usize],
+            )
+        {
             continue;
         }
         let mut key = [a, b, c];
@@ -195,6 +209,25 @@ mod tests {
         let sliver = [5, 5, 5, 5, 5, 6, 5, 6, 5];
         assert_eq!(detokenize(&sliver, vb, &DecodeOptions { weld: 1 }).num_faces(), 0);
         assert_eq!(detokenize(&sliver, vb, &DecodeOptions::exact()).num_faces(), 1);
+    }
+
+    /// A face whose corners welding moves onto one line has no area: dropped when welding, kept by
+    /// the exact detokenizer (as the tokenizer keeps it).
+    #[test]
+    fn weld_drops_faces_it_makes_collinear() {
+        let vb = v(64);
+        // Tokens z, y, x. Face A: (0,0,0), (0,0,4) and (0,1,2), one bin off (0,0,2), which faces B and
+        // C use, so the weld centres there and A's corners fall on the line y = z = 0.
+        let a = [0, 0, 0, 0, 0, 4, 0, 1, 2];
+        let b = [0, 0, 2, 5, 5, 5, 5, 0, 9];
+        let c = [0, 0, 2, 7, 7, 7, 7, 0, 9];
+        let toks: Vec<u32> = [a, b, c].concat();
+        assert_eq!(detokenize(&toks, vb, &DecodeOptions::exact()).num_faces(), 3);
+        let welded = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        assert_eq!(welded.num_faces(), 2);
+        assert_eq!(crate::topology::topology(&welded).degenerate_faces, 0);
+        // On its own nothing pulls (0,1,2) onto the line: the face stays.
+        assert_eq!(detokenize(&a, vb, &DecodeOptions { weld: 1 }).num_faces(), 1);
     }
 
     #[test]
