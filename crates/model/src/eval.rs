@@ -56,6 +56,16 @@ impl FaceStrategy {
     }
 }
 
+/// The metrics of `pred` against `gt` for case `i` (seeded by `opts.seed` and `i`), or None where
+/// either has no surface to measure (no face, or every face of zero area: collinear vertices).
+pub(crate) fn measure(pred: &Mesh, gt: &Mesh, opts: &EvalOptions, i: u64) -> Result<Option<Metrics>> {
+    if pred.is_empty() || pred.total_area() <= 0.0 || gt.total_area() <= 0.0 {
+        return Ok(None);
+    }
+    let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
+    Ok(Some(compute(pred, gt, &mo)?))
+}
+
 /// One test mesh.
 #[derive(Clone, Debug)]
 pub struct Case {
@@ -195,13 +205,7 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
     let start = Instant::now();
     let generation = model.generate(&condition, FaceCount::new(asked)?, &sampler, |_| {})?;
     let seconds = start.elapsed().as_secs_f64();
-    // An output whose faces all have zero area (collinear vertices) has no surface to measure.
-    let metrics = if generation.mesh.is_empty() || generation.mesh.total_area() <= 0.0 {
-        None
-    } else {
-        let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
-        Some(compute(&generation.mesh, &case.mesh, &mo)?)
-    };
+    let metrics = measure(&generation.mesh, &case.mesh, opts, i)?;
     let row = Row {
         name: case.name.clone(),
         gt_faces,
@@ -227,12 +231,7 @@ pub fn ceiling(bins: u32, case: &Case, i: u64, opts: &EvalOptions) -> Result<Row
     let frame = Frame::fit(&case.mesh, case.up)?;
     let unit = detokenize(tokens.as_slice(), vocab, &DecodeOptions { weld: opts.sampler.weld });
     let mesh = frame.mesh_from_unit(&unit)?;
-    let metrics = if mesh.is_empty() || mesh.total_area() <= 0.0 {
-        None
-    } else {
-        let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
-        Some(compute(&mesh, &case.mesh, &mo)?)
-    };
+    let metrics = measure(&mesh, &case.mesh, opts, i)?;
     Ok(Row {
         name: case.name.clone(),
         gt_faces: tokens.num_faces(),

@@ -10,14 +10,12 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tssr_mesh::geom::Aabb;
-use tssr_mesh::io::Input;
-use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{FaceCount, TokenSeq, UpAxis};
 use tssr_mesh::MeshError;
 use tssr_model::{Condition, DeviceChoice, Edit, EditOptions, Region};
 
 use crate::convert::{array, mesh_arrays, MeshArrays, Source, SourceArg};
-use crate::errors::{invalid, mesh_error, model_error, os_error, CheckpointError, GenerationError};
+use crate::errors::{invalid, model_error, os_error, CheckpointError, GenerationError};
 use crate::sampler::{self, Options, Ran};
 
 /// Refuse meshes with more faces than this (the CLI's default `--max-faces`).
@@ -238,13 +236,8 @@ impl Model {
             let context = (!names.is_empty()).then(|| names.join(" with "));
             let input = source.input(max_input_faces)?;
             let kept = keep.mesh(max_input_faces)?;
-            let scan = match input {
-                Input::Points(c) => c,
-                // A mesh stands for its surface: a dense sample of it.
-                Input::Mesh(m) => sample_points(&m, 4 * self.model.config().points, opts.seed).map_err(mesh_error)?,
-            };
             self.model
-                .complete(&scan, &kept, count, &EditOptions { up, sampler: *opts, point_seed: opts.seed }, hook)
+                .complete(&input, &kept, count, &EditOptions { up, sampler: *opts, point_seed: opts.seed }, hook)
                 .map_err(|e| model_error(e, context.as_deref()))
         })?;
         edit_result(py, ran, opts.seed)

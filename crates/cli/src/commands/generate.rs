@@ -60,16 +60,21 @@ fn complete(
     model: &tssr_model::Model,
 ) -> Result<()> {
     let kept = a.input_limits.read(keep)?;
+    // The points the model completes to (`Model::complete` samples a mesh input the same way), kept
+    // here for the render.
     let scan = match input {
         Input::Points(c) => c.clone(),
-        // A mesh stands for its surface: a dense sample of it.
         Input::Mesh(m) => tssr_mesh::pointcloud::sample_points(m, 4 * model.config().points, a.seed)?,
     };
-    let (bar, start) = (super::inpaint::step_bar(model, opts), Instant::now());
+    let (bar, start) = (super::step_bar(model, opts), Instant::now());
     let edit = model
-        .complete(&scan, &kept, faces, &EditOptions { up: a.up.into(), sampler: *opts, point_seed: a.seed }, |r| {
-            super::inpaint::advance(&bar, r)
-        })
+        .complete(
+            &Input::Points(scan.clone()),
+            &kept,
+            faces,
+            &EditOptions { up: a.up.into(), sampler: *opts, point_seed: a.seed },
+            |r| super::advance(&bar, r),
+        )
         .map_err(|e| anyhow::anyhow!("{} with {}: {e}", a.input.display(), keep.display()))?;
     bar.finish_and_clear();
     write_mesh(&a.out, &edit.mesh)?;
@@ -109,15 +114,13 @@ pub fn run(a: Args) -> Result<()> {
     let cond = Condition::for_model(&input, a.up.into(), model.config(), a.seed)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
-    let bar_len = model.network().step_reports(&opts);
-    let bar = super::progress_bar(bar_len as u64, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]");
+    let bar = super::step_bar(&model, &opts);
     let mut steps: Vec<Vec<u32>> = Vec::new();
     let mut ran = 0;
     let keep_steps = a.save_steps.is_some();
     let start = Instant::now();
     let generation = model.generate(&cond, faces, &opts, |r| {
-        bar.set_position(r.step as u64 + 1);
-        bar.set_message(format!("{} re-masked", r.masked));
+        super::advance(&bar, r);
         ran += 1;
         if keep_steps {
             steps.push(r.tokens.to_vec());

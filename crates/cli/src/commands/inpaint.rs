@@ -10,7 +10,7 @@ use tssr_mesh::io::write_mesh;
 use tssr_mesh::render::{Item, Panel};
 use tssr_mesh::tokenizer::FaceCount;
 use tssr_mesh::topology::topology;
-use tssr_model::{Edit, EditOptions, Region, StepReport};
+use tssr_model::{Edit, EditOptions, Region};
 
 use crate::args::input::{MeshInput, Up};
 use crate::args::{checkpoint::CheckpointArg, sampler::SamplerArgs};
@@ -100,10 +100,10 @@ pub fn run(a: Args) -> Result<()> {
     let selected = region.select(&mesh).map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
     let model = a.checkpoint.load()?;
 
-    let (bar, start) = (step_bar(&model, &opts), Instant::now());
+    let (bar, start) = (super::step_bar(&model, &opts), Instant::now());
     let edit = model
         .inpaint(&mesh, &region, k, &EditOptions { up: a.up.into(), sampler: opts, point_seed: a.seed }, |r| {
-            advance(&bar, r)
+            super::advance(&bar, r)
         })
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
     bar.finish_and_clear();
@@ -119,18 +119,6 @@ pub fn run(a: Args) -> Result<()> {
     }
     summarize(&a.input, &a.out, &edit, start.elapsed().as_secs_f64());
     Ok(())
-}
-
-/// The sampler's progress bar.
-pub(super) fn step_bar(model: &tssr_model::Model, opts: &tssr_model::SamplerOptions) -> indicatif::ProgressBar {
-    let len = model.network().step_reports(opts) as u64;
-    super::progress_bar(len, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]")
-}
-
-/// Move the bar on for a finished step.
-pub(super) fn advance(bar: &indicatif::ProgressBar, r: &StepReport<'_>) {
-    bar.set_position(r.step as u64 + 1);
-    bar.set_message(format!("{} re-masked", r.masked));
 }
 
 /// `panels`, then the edit's result with its new faces marked, as a PNG.

@@ -38,6 +38,18 @@ pub fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
     bar
 }
 
+/// The sampler's progress bar for a run of `model` with `opts` (one tick per step report).
+pub fn step_bar(model: &tssr_model::Model, opts: &tssr_model::SamplerOptions) -> indicatif::ProgressBar {
+    let len = model.network().step_reports(opts) as u64;
+    progress_bar(len, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]")
+}
+
+/// Move the sampler's bar on for a finished step.
+pub fn advance(bar: &indicatif::ProgressBar, r: &tssr_model::StepReport<'_>) {
+    bar.set_position(r.step as u64 + 1);
+    bar.set_message(format!("{} re-masked", r.masked));
+}
+
 /// Create `dir` (and parents) with a clear error.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create directory", dir.display()))

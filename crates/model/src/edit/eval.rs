@@ -15,8 +15,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tssr_mesh::geom::{self, Aabb};
-use tssr_mesh::metrics::{compute, MetricOptions, Metrics};
-use tssr_mesh::pointcloud::sample_points;
+use tssr_mesh::io::Input;
+use tssr_mesh::metrics::Metrics;
 use tssr_mesh::tokenizer::{tokenize, FaceCount, TokenizerOptions, Vocab};
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
@@ -24,7 +24,7 @@ use tssr_mesh::Mesh;
 use super::{split, Edit, EditOptions, Region};
 use crate::data::derive;
 use crate::error::{ModelError, Result};
-use crate::eval::{Case, EvalOptions};
+use crate::eval::{measure, Case, EvalOptions};
 use crate::infer::{Condition, Model};
 use crate::tssr::SamplerOptions;
 
@@ -75,19 +75,16 @@ pub struct EditOutcome {
     pub edit: Edit,
 }
 
-/// The metrics of `pred` against `gt`, or None where either has no area.
-fn measure(pred: &Mesh, gt: &Mesh, opts: &EvalOptions, i: u64) -> Result<Option<Metrics>> {
-    if pred.is_empty() || pred.total_area() <= 0.0 || gt.total_area() <= 0.0 {
-        return Ok(None);
-    }
-    let mo = MetricOptions { points: opts.metric_points, seed: derive(opts.seed, 4, i), ..Default::default() };
-    Ok(Some(compute(pred, gt, &mo)?))
-}
-
 /// `mesh`'s faces that `keep` flags, with their vertices.
 fn faces_where(mesh: &Mesh, keep: impl Fn(usize) -> bool) -> Result<Mesh> {
     let flag: Vec<bool> = (0..mesh.num_faces()).map(|f| !keep(f)).collect();
     Ok(split(mesh, &flag)?.0)
+}
+
+/// The centroid of face `f`.
+fn centroid(mesh: &Mesh, f: usize) -> geom::V3 {
+    let t = mesh.triangle(f);
+    geom::scale(geom::add(geom::add(t[0], t[1]), t[2]), 1.0 / 3.0)
 }
 
 /// The in-painting box of case `i`: around a random vertex, the smallest cube (Chebyshev radius) that
@@ -115,12 +112,7 @@ fn complete_side(mesh: &Mesh, rng: &mut impl Rng) -> Vec<bool> {
             break geom::scale(d, 1.0 / n);
         }
     };
-    let along: Vec<f64> = (0..mesh.num_faces())
-        .map(|f| {
-            let t = mesh.triangle(f);
-            geom::dot(geom::scale(geom::add(geom::add(t[0], t[1]), t[2]), 1.0 / 3.0), d)
-        })
-        .collect();
+    let along: Vec<f64> = (0..mesh.num_faces()).map(|f| geom::dot(centroid(mesh, f), d)).collect();
     let mut sorted = along.clone();
     sorted.sort_by(f64::total_cmp);
     let q: f64 = rng.random_range(0.3..=0.7);
@@ -165,15 +157,13 @@ pub fn evaluate_edit(model: &Model, case: &Case, i: u64, task: EditTask, opts: &
                 return Err(ModelError::Input(format!("{}: the plane left one side empty", case.name)));
             }
             let (kept, beyond) = split(gt, &removed)?;
-            let scan = sample_points(&beyond, 4 * model.config().points, point_seed)?;
             let k = FaceCount::new(beyond.num_faces())?;
             let start = Instant::now();
-            let edit = model.complete(&scan, &kept, k, &how, |_| {})?;
+            let edit = model.complete(&Input::Mesh(beyond.clone()), &kept, k, &how, |_| {})?;
             // The regenerated faces on the removed side: nearer the removed part than the kept one.
             let (near_removed, near_kept) = (tssr_mesh::bvh::Bvh::new(&beyond), tssr_mesh::bvh::Bvh::new(&kept));
             let beyond_plane = move |m: &Mesh, f: usize| {
-                let t = m.triangle(f);
-                let c = geom::scale(geom::add(geom::add(t[0], t[1]), t[2]), 1.0 / 3.0);
+                let c = centroid(m, f);
                 let d = |b: &tssr_mesh::bvh::Bvh| b.closest(c).map_or(f64::MAX, |h| h.distance);
                 d(&near_removed) < d(&near_kept)
             };
@@ -183,7 +173,7 @@ pub fn evaluate_edit(model: &Model, case: &Case, i: u64, task: EditTask, opts: &
     let removed_gt = faces_where(gt, |f| removed[f])?;
     let new_part = faces_where(&edit.mesh, |f| f >= edit.kept_faces)?;
 
-    let cond = Condition::for_model(&tssr_mesh::io::Input::Mesh(gt.clone()), case.up, model.config(), point_seed)?;
+    let cond = Condition::for_model(&Input::Mesh(gt.clone()), case.up, model.config(), point_seed)?;
     let n = FaceCount::new(gt_tokens.num_faces().min(model.config().max_faces))?;
     let regen = model.generate(&cond, n, &sampler, |_| {})?.mesh;
     let regen_part = faces_where(&regen, |f| in_region(&regen, f))?;

@@ -143,19 +143,28 @@ impl Model {
         self.edit(&cond, &kept, &cells, new_faces, &opts.sampler, on_step)
     }
 
-    /// Complete: generate `new_faces` faces that, with `kept` (kept face for face), fit the points of
-    /// `scan` (with normals; the same coordinates as `kept`). The condition is the scan with the kept
-    /// mesh's surface sampled at the scan's density (so the network sees the whole shape); the new
-    /// slots sit where faces through the scan points off the kept surface would sort.
+    /// Complete: generate `new_faces` faces that, with `kept` (kept face for face), fit `scan` (the
+    /// same coordinates as `kept`): a point cloud with normals, or a mesh standing for its surface
+    /// (4 area-uniform samples per model point). The condition is the scan with the kept mesh's
+    /// surface sampled at the scan's density (so the network sees the whole shape); the new slots sit
+    /// where faces through the scan points off the kept surface would sort.
     pub fn complete(
         &self,
-        scan: &PointCloud,
+        scan: &Input,
         kept: &Mesh,
         new_faces: FaceCount,
         opts: &EditOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Edit> {
         let (up, point_seed) = (opts.up, opts.point_seed);
+        let sampled;
+        let scan = match scan {
+            Input::Points(c) => c,
+            Input::Mesh(m) => {
+                sampled = sample_points(m, 4 * self.config().points, point_seed)?;
+                &sampled
+            }
+        };
         if scan.is_empty() {
             return Err(ModelError::Input("the point cloud is empty".into()));
         }
@@ -325,16 +334,16 @@ mod tests {
         let sampler = SamplerOptions { steps: 3, ..Default::default() };
         let opts = EditOptions { up: UpAxis::Y, sampler, point_seed: 0 };
         let k = FaceCount::new(above.num_faces()).unwrap();
-        let edit = m.complete(&scan, &kept, k, &opts, |_| {}).unwrap();
+        let edit = m.complete(&Input::Points(scan.clone()), &kept, k, &opts, |_| {}).unwrap();
         assert_eq!(&edit.mesh.vertices()[..kept.num_vertices()], kept.vertices());
         assert_eq!(&edit.mesh.faces()[..kept.num_faces()], kept.faces());
         assert_eq!(edit.new_faces() + edit.collapsed + edit.non_manifold_dropped, above.num_faces());
-        let e = m.complete(&PointCloud::default(), &kept, k, &opts, |_| {}).unwrap_err();
+        let e = m.complete(&Input::Points(PointCloud::default()), &kept, k, &opts, |_| {}).unwrap_err();
         assert!(e.to_string().contains("empty"), "{e}");
-        let e = m.complete(&scan, &Mesh::empty(), k, &opts, |_| {}).unwrap_err();
+        let e = m.complete(&Input::Points(scan.clone()), &Mesh::empty(), k, &opts, |_| {}).unwrap_err();
         assert!(e.to_string().contains("no faces"), "{e}");
         let too_many = FaceCount::new(200).unwrap();
-        let e = m.complete(&scan, &kept, too_many, &opts, |_| {}).unwrap_err().to_string();
+        let e = m.complete(&Input::Points(scan.clone()), &kept, too_many, &opts, |_| {}).unwrap_err().to_string();
         assert!(e.contains("kept faces") && e.contains("200 new ones"), "{e}");
     }
 
