@@ -276,17 +276,30 @@ def test_no_input_panics():
                 pass
 
 
-def test_a_generation_that_collapses_is_a_generation_error_as_in_the_cli(model, cli_error, barrel, tmp_path):
-    # One face drawn at a high temperature without the face grammar, welded within 8 bins: at seed 0
-    # its corners merge (the CLI refuses the same run).
+def test_a_generation_that_collapses_is_a_generation_error_as_in_the_cli(model, run_cli, barrel, tmp_path):
+    # One face drawn at a high temperature without the face grammar, welded within 8 bins: for some seeds
+    # its corners merge and the CLI refuses the run. Which seeds do depends on the CPU (the attention
+    # kernels differ per instruction set), so the seed is found here, with the CLI as the reference, and
+    # the package must agree with the CLI on every seed tried.
     opts = dict(steps=1, temperature=50.0, face_grammar=False, remask_invalid=False, weld=8)
     flags = ["--steps", 1, "--temperature", 50, "--face-grammar", "false", "--remask-invalid", "false", "--weld", 8]
-    want = cli_error("generate", "--input", barrel, "--faces", 1, "--seed", 0, "--out", tmp_path / "o.obj", *flags)
-    with pytest.raises(tssr.GenerationError) as e:
-        model.generate(barrel, 1, seed=0, **opts)
     prefix = "all 1 generated faces collapsed when decoded (welding 8 bins)"
-    assert want.startswith(prefix) and str(e.value) == prefix + "; try weld=0 or more steps"
-    assert not (tmp_path / "o.obj").exists()
+    collapsed = False
+    for seed in range(16):
+        out = tmp_path / f"o{seed}.obj"
+        p = run_cli("generate", "--input", barrel, "--faces", 1, "--seed", seed, "--out", out, *flags, check=False)
+        if p.returncode == 0:
+            assert out.exists()
+            assert len(model.generate(barrel, 1, seed=seed, **opts).faces) == 1
+            continue
+        assert p.returncode == 1 and f"error: {prefix}" in p.stderr, p.stderr
+        assert not out.exists()
+        with pytest.raises(tssr.GenerationError) as e:
+            model.generate(barrel, 1, seed=seed, **opts)
+        assert str(e.value) == prefix + "; try weld=0 or more steps"
+        collapsed = True
+        break
+    assert collapsed, "no seed in 0..16 collapsed: the test needs a new setting"
 
 
 def test_a_rust_panic_arrives_as_a_tssr_error():
