@@ -1,6 +1,7 @@
 //! candle's f32 matmul at the shapes of the `tiny` network's linear layers (rows = tokens of a batch,
 //! `k` → `n` features): GFLOP/s per shape, forward (`x·Wᵀ`) and the two backward products
-//! (`dy·W`, `dyᵀ·x`), median of 20. `bench_matmul_torch.py` next to this file runs the same shapes.
+//! (`dy·W`, `dyᵀ·x`), median of 20, and `dW` as candle's backward computes it (`(xᵀ·dy)ᵀ` made
+//! contiguous). `bench_matmul_torch.py` next to this file runs the same shapes.
 //!
 //! ```text
 //! cargo run --release -p tssr-kernels --example bench_matmul [-- ROWS,ROWS,...]
@@ -28,7 +29,10 @@ fn main() -> Result<()> {
         None => vec![200, 600, 1800],
     };
     let dev = Device::Cpu;
-    println!("{:>6} {:>5} {:>5} | {:>9} {:>9} {:>9} | GF/s fwd, dx, dW", "rows", "k", "n", "fwd ms", "dx ms", "dW ms");
+    println!(
+        "{:>6} {:>5} {:>5} | {:>9} {:>9} {:>9} {:>9} | GF/s fwd, dx, dW, (xᵀdy)ᵀ",
+        "rows", "k", "n", "fwd ms", "dx ms", "dW ms", "(xᵀdy)ᵀ"
+    );
     for &m in &rows {
         for (k, n) in [(128, 128), (128, 512), (512, 128), (128, 128 * 3)] {
             let x = Tensor::randn(0f32, 1.0, (m, k), &dev)?;
@@ -37,12 +41,16 @@ fn main() -> Result<()> {
             let fwd = median_ms(|| x.matmul(&w.t()?).map(|_| ()))?;
             let dx = median_ms(|| dy.matmul(&w).map(|_| ()))?;
             let dw = median_ms(|| dy.t()?.matmul(&x).map(|_| ()))?;
+            // What candle's backward of `x·Wᵀ` computes: the gradient of the `Wᵀ` view, `xᵀ·dy`
+            // `[k, n]`, then copied into W's `[n, k]` layout.
+            let dwt = median_ms(|| x.t()?.matmul(&dy)?.t()?.contiguous().map(|_| ()))?;
             let gf = |ms: f64| 2.0 * (m * k * n) as f64 / ms / 1e6;
             println!(
-                "{m:>6} {k:>5} {n:>5} | {fwd:>9.3} {dx:>9.3} {dw:>9.3} | {:>6.1} {:>6.1} {:>6.1}",
+                "{m:>6} {k:>5} {n:>5} | {fwd:>9.3} {dx:>9.3} {dw:>9.3} {dwt:>9.3} | {:>6.1} {:>6.1} {:>6.1} {:>6.1}",
                 gf(fwd),
                 gf(dx),
-                gf(dw)
+                gf(dw),
+                gf(dwt)
             );
         }
     }

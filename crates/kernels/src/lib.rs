@@ -9,4 +9,5 @@
 
 pub mod attention;
 pub mod ops;
+mod simd;
 pub mod testing;

@@ -1,15 +1,41 @@
 //! The SwiGLU gate, fused: y = silu(g) ⊙ u = g·σ(g)·u, with
-//! dg = dy·u·σ(g)·(1 + g·(1 − σ(g))) and du = dy·g·σ(g).
+//! dg = dy·u·σ(g)·(1 + g·(1 − σ(g))) and du = dy·g·σ(g), both written by one backward pass.
+
+use std::mem::MaybeUninit;
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
+use rayon::prelude::*;
 
 use super::{contiguous_f32, fused_applies, uninit_f32};
+use crate::simd::{exp, simd_dispatch, MulAdd};
 
 const CHUNK: usize = 1 << 15;
 
-#[inline]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+/// σ(x) = 1 / (1 + e⁻ˣ), with the vectorising `exp` (finite for every finite x).
+#[inline(always)]
+fn sigmoid<F: MulAdd>(x: f32) -> f32 {
+    1.0 / (1.0 + exp::<F>(-x))
+}
+
+simd_dispatch! {
+    /// `y = g·σ(g)·u` over one chunk.
+    fn forward_chunk<F>(g: &[f32], u: &[f32], y: &mut [MaybeUninit<f32>]) {
+        for ((o, &gv), &uv) in y.iter_mut().zip(g).zip(u) {
+            o.write(gv * sigmoid::<F>(gv) * uv);
+        }
+    }
+}
+
+simd_dispatch! {
+    /// Both gradients over one chunk, σ(g) computed once: `dg = dy·u·σ·(1 + g·(1 − σ))`,
+    /// `du = dy·g·σ`.
+    fn backward_chunk<F>(g: &[f32], u: &[f32], dy: &[f32], dg: &mut [MaybeUninit<f32>], du: &mut [MaybeUninit<f32>]) {
+        for ((((a, b), &gv), &uv), &dv) in dg.iter_mut().zip(du.iter_mut()).zip(g).zip(u).zip(dy) {
+            let s = sigmoid::<F>(gv);
+            a.write(dv * uv * s * (1.0 + gv * (1.0 - s)));
+            b.write(dv * gv * s);
+        }
+    }
 }
 
 struct SwiGluOp;
@@ -31,9 +57,8 @@ impl CustomOp2 for SwiGluOp {
             candle_core::bail!("swiglu: gate and up differ in size");
         }
         let y = uninit_f32(g.len(), CHUNK, |start, yc| {
-            for ((o, &gv), &uv) in yc.iter_mut().zip(&g[start..]).zip(&u[start..]) {
-                o.write(gv * sigmoid(gv) * uv);
-            }
+            let end = start + yc.len();
+            forward_chunk(&g[start..end], &u[start..end], yc)
         });
         Ok((CpuStorage::F32(y), l1.shape().clone()))
     }
@@ -46,15 +71,17 @@ impl CustomOp2 for SwiGluOp {
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let dy = dy.contiguous()?;
-        let dg = g.apply_op3_no_bwd(u, &dy, &SwiGluBwd { wrt_gate: true })?;
-        let du = g.apply_op3_no_bwd(u, &dy, &SwiGluBwd { wrt_gate: false })?;
+        // One pass writes `[dg, du]` into one buffer; the two halves are contiguous views of it.
+        let both = g.apply_op3_no_bwd(u, &dy, &SwiGluBwd)?;
+        let n = g.elem_count();
+        let dg = both.narrow(0, 0, n)?.reshape(g.shape())?;
+        let du = both.narrow(0, n, n)?.reshape(g.shape())?;
         Ok((Some(dg), Some(du)))
     }
 }
 
-struct SwiGluBwd {
-    wrt_gate: bool,
-}
+/// The backward pass: `[2·n]` values, `dg` then `du`.
+struct SwiGluBwd;
 
 impl candle_core::CustomOp3 for SwiGluBwd {
     fn name(&self) -> &'static str {
@@ -71,17 +98,19 @@ impl candle_core::CustomOp3 for SwiGluBwd {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (g, u, dy) = (contiguous_f32(s1, l1)?, contiguous_f32(s2, l2)?, contiguous_f32(s3, l3)?);
-        if u.len() != g.len() || dy.len() != g.len() {
+        let n = g.len();
+        if u.len() != n || dy.len() != n {
             candle_core::bail!("swiglu backward: gate, up and gradient differ in size");
         }
-        let gate = self.wrt_gate;
-        let out = uninit_f32(g.len(), CHUNK, |start, oc| {
-            for (((o, &gv), &uv), &dv) in oc.iter_mut().zip(&g[start..]).zip(&u[start..]).zip(&dy[start..]) {
-                let s = sigmoid(gv);
-                o.write(if gate { dv * uv * s * (1.0 + gv * (1.0 - s)) } else { dv * gv * s });
-            }
+        let mut out = Vec::with_capacity(2 * n);
+        let (dg, du) = out.spare_capacity_mut()[..2 * n].split_at_mut(n);
+        dg.par_chunks_mut(CHUNK).zip(du.par_chunks_mut(CHUNK)).enumerate().for_each(|(c, (a, b))| {
+            let (start, end) = (c * CHUNK, c * CHUNK + a.len());
+            backward_chunk(&g[start..end], &u[start..end], &dy[start..end], a, b)
         });
-        Ok((CpuStorage::F32(out), l1.shape().clone()))
+        // SAFETY: every chunk of both halves was written above; f32 has no drop glue.
+        unsafe { out.set_len(2 * n) };
+        Ok((CpuStorage::F32(out), Shape::from(2 * n)))
     }
 }
 
