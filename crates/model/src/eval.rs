@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tssr_mesh::metrics::{compute, MetricOptions, Metrics};
 use tssr_mesh::shapes::{try_procedural, ShapeOptions};
-use tssr_mesh::tokenizer::{detokenize, tokenize, DecodeOptions, FaceCount, Frame, TokenizerOptions, UpAxis, Vocab};
+use tssr_mesh::tokenizer::{detokenize, tokenize, FaceCount, Frame, TokenizerOptions, UpAxis, Vocab};
 use tssr_mesh::topology::{topology, TopologyReport};
 use tssr_mesh::Mesh;
 
@@ -229,7 +229,7 @@ pub fn ceiling(bins: u32, case: &Case, i: u64, opts: &EvalOptions) -> Result<Row
         return Err(ModelError::Input(format!("{}: no face survives quantisation", case.name)));
     }
     let frame = Frame::fit(&case.mesh, case.up)?;
-    let unit = detokenize(tokens.as_slice(), vocab, &DecodeOptions { weld: opts.sampler.weld });
+    let unit = detokenize(tokens.as_slice(), vocab, &opts.sampler.decode_options());
     let mesh = frame.mesh_from_unit(&unit)?;
     let metrics = measure(&mesh, &case.mesh, opts, i)?;
     Ok(Row {

@@ -206,7 +206,7 @@ impl Model {
     ) -> Result<Generation> {
         self.check_faces(faces)?;
         let tokens = self.net.sample_tokens(&cond.cloud, faces, opts, on_step)?;
-        let decoded = self.decode(tokens.as_slice(), opts.weld);
+        let decoded = self.decode(tokens.as_slice(), opts.decode_options());
         let (unit, non_manifold_dropped) = match opts.manifold {
             true => keep_manifold_edges(&decoded),
             false => (decoded, 0),
@@ -216,9 +216,9 @@ impl Model {
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
-    pub fn decode(&self, tokens: &[u32], weld: u32) -> Mesh {
+    pub fn decode(&self, tokens: &[u32], opts: DecodeOptions) -> Mesh {
         let vocab = Vocab::new(self.config().bins).expect("a loaded config has a valid vocabulary");
-        detokenize(tokens, vocab, &DecodeOptions { weld })
+        detokenize(tokens, vocab, &opts)
     }
 }
 

@@ -85,7 +85,9 @@ fn detokenize<'py>(
     let vocab = Vocab::new(bins).map_err(mesh_error)?;
     let ids = tokens.as_array().to_vec();
     let seq = tssr_mesh::tokenizer::TokenSeq::new(ids).map_err(mesh_error)?;
-    let mesh = no_panic("detokenize", || Ok(py.detach(|| decode(seq.as_slice(), vocab, &DecodeOptions { weld }))))?;
+    let mesh = no_panic("detokenize", || {
+        Ok(py.detach(|| decode(seq.as_slice(), vocab, &DecodeOptions::welding(weld, false))))
+    })?;
     Ok(mesh_arrays(py, mesh))
 }
 

@@ -35,7 +35,7 @@ impl Options {
     #[new]
     #[pyo3(signature = (
         *, steps=None, sigma=None, temperature=None, method=String::from("hybrid"), remask_invalid=None,
-        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold=None, seed=0
+        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -48,6 +48,7 @@ impl Options {
         early_stop: Option<bool>,
         top_k: usize,
         weld: Option<u32>,
+        manifold_weld: Option<bool>,
         manifold: Option<bool>,
         seed: u64,
     ) -> PyResult<Self> {
@@ -91,6 +92,7 @@ impl Options {
             top_k,
             seed,
             weld,
+            manifold_weld: manifold_weld.unwrap_or(d.manifold_weld),
             manifold: manifold.unwrap_or(d.manifold),
         }))
     }

@@ -58,6 +58,9 @@ pub struct SamplerArgs {
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
     #[arg(long, default_value_t = SamplerOptions::default().weld, value_parser = clap::value_parser!(u32).range(0..=8))]
     pub weld: u32,
+    /// Welding skips a merge that would give an edge a third face: true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().manifold_weld, action = clap::ArgAction::Set)]
+    pub manifold_weld: bool,
 }
 
 impl SamplerArgs {
@@ -85,6 +88,7 @@ impl SamplerArgs {
             top_k: self.top_k,
             seed,
             weld: self.weld,
+            manifold_weld: self.manifold_weld,
             manifold: self.manifold,
         })
     }

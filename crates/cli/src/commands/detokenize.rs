@@ -14,6 +14,9 @@ pub struct Args {
     /// Merge vertices within this many bins before dropping degenerate faces (0 = exact).
     #[arg(long, default_value_t = 0)]
     weld: u32,
+    /// With --weld: skip a merge that would give an edge a third face.
+    #[arg(long)]
+    manifold_weld: bool,
     /// Mesh to write (obj, ply, glb), in the normalised frame, z up.
     #[arg(long)]
     out: PathBuf,
@@ -22,7 +25,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let vocab = Vocab::new(a.bins)?;
     let seq = read_tokens(&a.tokens)?;
-    let mesh = detokenize(seq.as_slice(), vocab, &DecodeOptions { weld: a.weld });
+    let mesh = detokenize(seq.as_slice(), vocab, &DecodeOptions::welding(a.weld, a.manifold_weld));
     write_mesh(&a.out, &mesh)?;
     eprintln!(
         "{}: {} faces in, {} faces out → {}",

@@ -139,7 +139,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(dir) = &a.save_steps {
         super::create_dir(dir)?;
         for (k, tokens) in steps.iter().enumerate() {
-            let m = cond.frame.mesh_from_unit(&model.decode(tokens, opts.weld))?;
+            let m = cond.frame.mesh_from_unit(&model.decode(tokens, opts.decode_options()))?;
             if !m.is_empty() {
                 write_mesh(&dir.join(format!("step-{k:03}.obj")), &m)?;
             }

@@ -16,12 +16,20 @@ pub struct DecodeOptions {
     /// degenerate faces (with welding, also those it leaves collinear on the grid). 0 is the exact
     /// detokenizer.
     pub weld: u32,
+    /// Welding skips a merge that would give an edge a third face (counting each distinct face
+    /// once), so that it closes cracks without making the mesh non-manifold.
+    pub manifold_weld: bool,
 }
 
 impl DecodeOptions {
     /// The exact detokenizer (no welding).
     pub fn exact() -> DecodeOptions {
-        DecodeOptions { weld: 0 }
+        DecodeOptions { weld: 0, manifold_weld: false }
+    }
+
+    /// Welding within `weld` bins, with or without the manifold guard.
+    pub fn welding(weld: u32, manifold_weld: bool) -> DecodeOptions {
+        DecodeOptions { weld, manifold_weld }
     }
 }
 
@@ -54,8 +62,12 @@ pub fn detokenize(tokens: &[u32], vocab: Vocab, opts: &DecodeOptions) -> Mesh {
     }
 
     // Optional weld: greedy clusters around the most used vertices, so chains do not collapse.
-    let target: Vec<u32> =
-        if opts.weld > 0 { weld(&cells, &uses, &cell_of, opts.weld) } else { (0..cells.len() as u32).collect() };
+    let target: Vec<u32> = if opts.weld > 0 {
+        let mut guard = opts.manifold_weld.then(|| ManifoldGuard::new(&cells, &faces));
+        weld(&cells, &uses, &cell_of, opts.weld, guard.as_mut())
+    } else {
+        (0..cells.len() as u32).collect()
+    };
 
     // Keep the used representatives, sorted by (z, y, x) for a canonical output.
     let mut reps: Vec<u32> = {
@@ -122,8 +134,14 @@ pub fn detokenize(tokens: &[u32], vocab: Vocab, opts: &DecodeOptions) -> Mesh {
     Mesh::new(vertices, faces).expect("bin centres are finite and indices compacted")
 }
 
-/// For each cell, the cell it is welded to.
-fn weld(cells: &[[u32; 3]], uses: &[u32], cell_of: &HashMap<[u32; 3], u32>, w: u32) -> Vec<u32> {
+/// For each cell, the cell it is welded to (a merge the `guard` refuses is skipped).
+fn weld(
+    cells: &[[u32; 3]],
+    uses: &[u32],
+    cell_of: &HashMap<[u32; 3], u32>,
+    w: u32,
+    mut guard: Option<&mut ManifoldGuard>,
+) -> Vec<u32> {
     const UNSET: u32 = u32::MAX;
     let mut order: Vec<u32> = (0..cells.len() as u32).collect();
     // Most used first; ties by (z, y, x) so the result does not depend on corner order.
@@ -145,7 +163,7 @@ fn weld(cells: &[[u32; 3]], uses: &[u32], cell_of: &HashMap<[u32; 3], u32>, w: u
                 return;
             }
             if let Some(&n) = cell_of.get(&q.map(|v| v as u32)) {
-                if target[n as usize] == UNSET {
+                if target[n as usize] == UNSET && guard.as_deref_mut().is_none_or(|g| g.try_merge(n, c)) {
                     target[n as usize] = c;
                 }
             }
@@ -169,6 +187,122 @@ fn weld(cells: &[[u32; 3]], uses: &[u32], cell_of: &HashMap<[u32; 3], u32>, w: u
         }
     }
     target
+}
+
+/// The faces as welding changes them, for [`DecodeOptions::manifold_weld`]: every corner's current
+/// representative, how many faces have each distinct vertex set, and on how many distinct faces
+/// each edge lies. A face whose corners merge or fall on one line is gone (as the output drops it).
+struct ManifoldGuard<'a> {
+    cells: &'a [[u32; 3]],
+    faces: &'a [[u32; 3]],
+    /// Faces per corner cell.
+    incident: Vec<Vec<usize>>,
+    /// Current representative of each cell.
+    rep: Vec<u32>,
+    /// Alive faces per sorted vertex set.
+    keys: HashMap<[u32; 3], u32>,
+    /// Distinct alive faces per edge (sorted pair).
+    edges: HashMap<(u32, u32), u32>,
+}
+
+impl<'a> ManifoldGuard<'a> {
+    fn new(cells: &'a [[u32; 3]], faces: &'a [[u32; 3]]) -> Self {
+        let mut incident = vec![Vec::new(); cells.len()];
+        for (i, f) in faces.iter().enumerate() {
+            for &c in f {
+                if incident[c as usize].last() != Some(&i) {
+                    incident[c as usize].push(i);
+                }
+            }
+        }
+        let mut g = ManifoldGuard {
+            cells,
+            faces,
+            incident,
+            rep: (0..cells.len() as u32).collect(),
+            keys: HashMap::new(),
+            edges: HashMap::new(),
+        };
+        for i in 0..faces.len() {
+            if let Some(k) = g.key(i) {
+                g.add(k);
+            }
+        }
+        g
+    }
+
+    /// Face `i`'s sorted vertex set under the current representatives, `None` when it is gone.
+    fn key(&self, i: usize) -> Option<[u32; 3]> {
+        let [a, b, c] = self.faces[i].map(|v| self.rep[v as usize]);
+        if a == b
+            || b == c
+            || a == c
+            || collinear(self.cells[a as usize], self.cells[b as usize], self.cells[c as usize])
+        {
+            return None;
+        }
+        let mut k = [a, b, c];
+        k.sort_unstable();
+        Some(k)
+    }
+
+    fn edges_of(k: [u32; 3]) -> [(u32, u32); 3] {
+        [(k[0], k[1]), (k[1], k[2]), (k[0], k[2])]
+    }
+
+    /// One more face with vertex set `k`.
+    fn add(&mut self, k: [u32; 3]) {
+        let n = self.keys.entry(k).or_insert(0);
+        *n += 1;
+        if *n == 1 {
+            for e in Self::edges_of(k) {
+                *self.edges.entry(e).or_insert(0) += 1;
+            }
+        }
+    }
+
+    /// One face fewer with vertex set `k` (which is counted).
+    fn remove(&mut self, k: [u32; 3]) {
+        let n = self.keys.get_mut(&k).expect("an alive face is counted");
+        *n -= 1;
+        if *n == 0 {
+            self.keys.remove(&k);
+            for e in Self::edges_of(k) {
+                let c = self.edges.get_mut(&e).expect("an alive face's edge is counted");
+                *c -= 1;
+                if *c == 0 {
+                    self.edges.remove(&e);
+                }
+            }
+        }
+    }
+
+    fn edge_count(&self, e: &(u32, u32)) -> u32 {
+        self.edges.get(e).copied().unwrap_or(0)
+    }
+
+    /// Welds cell `n` (still its own representative) into `c` unless that gives an edge more than
+    /// two distinct faces (and more than it had); `false`, with nothing changed, then.
+    fn try_merge(&mut self, n: u32, c: u32) -> bool {
+        let faces = std::mem::take(&mut self.incident[n as usize]);
+        let before: Vec<[u32; 3]> = faces.iter().filter_map(|&i| self.key(i)).collect();
+        self.rep[n as usize] = c;
+        let after: Vec<[u32; 3]> = faces.iter().filter_map(|&i| self.key(i)).collect();
+        let mut touched: Vec<(u32, u32)> = before.iter().chain(&after).flat_map(|&k| Self::edges_of(k)).collect();
+        touched.sort_unstable();
+        touched.dedup();
+        let counts: Vec<u32> = touched.iter().map(|e| self.edge_count(e)).collect();
+        before.iter().for_each(|&k| self.remove(k));
+        after.iter().for_each(|&k| self.add(k));
+        let ok = touched.iter().zip(&counts).all(|(e, &was)| self.edge_count(e) <= was.max(2));
+        if !ok {
+            after.iter().for_each(|&k| self.remove(k));
+            self.rep[n as usize] = n;
+            before.iter().for_each(|&k| self.add(k));
+        }
+        self.incident[n as usize] = faces;
+        ok
+    }
 }
 
 #[cfg(test)]
@@ -202,12 +336,12 @@ mod tests {
         let toks: Vec<u32> = [t1, t2].concat();
         let exact = detokenize(&toks, vb, &DecodeOptions::exact());
         assert_eq!(exact.num_vertices(), 6);
-        let welded = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        let welded = detokenize(&toks, vb, &DecodeOptions::welding(1, false));
         assert_eq!(welded.num_faces(), 2);
         assert_eq!(welded.num_vertices(), 4);
         // A sliver whose corners are all within one bin collapses.
         let sliver = [5, 5, 5, 5, 5, 6, 5, 6, 5];
-        assert_eq!(detokenize(&sliver, vb, &DecodeOptions { weld: 1 }).num_faces(), 0);
+        assert_eq!(detokenize(&sliver, vb, &DecodeOptions::welding(1, false)).num_faces(), 0);
         assert_eq!(detokenize(&sliver, vb, &DecodeOptions::exact()).num_faces(), 1);
     }
 
@@ -223,11 +357,11 @@ mod tests {
         let c = [0, 0, 2, 7, 7, 7, 7, 0, 9];
         let toks: Vec<u32> = [a, b, c].concat();
         assert_eq!(detokenize(&toks, vb, &DecodeOptions::exact()).num_faces(), 3);
-        let welded = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        let welded = detokenize(&toks, vb, &DecodeOptions::welding(1, false));
         assert_eq!(welded.num_faces(), 2);
         assert_eq!(crate::topology::topology(&welded).degenerate_faces, 0);
         // On its own nothing pulls (0,1,2) onto the line: the face stays.
-        assert_eq!(detokenize(&a, vb, &DecodeOptions { weld: 1 }).num_faces(), 1);
+        assert_eq!(detokenize(&a, vb, &DecodeOptions::welding(1, false)).num_faces(), 1);
     }
 
     #[test]
@@ -238,15 +372,39 @@ mod tests {
         for x in 0..10u32 {
             toks.extend_from_slice(&[0, 0, x, 0, 20, x, 20, 0, x]);
         }
-        let m = detokenize(&toks, vb, &DecodeOptions { weld: 1 });
+        let m = detokenize(&toks, vb, &DecodeOptions::welding(1, false));
         let xs: HashSet<u32> = m.vertices().iter().map(|p| vb.quantize(p[0] as f64)).collect();
         assert!(xs.len() >= 3, "a weld of 1 bin must not collapse a 10-bin row: {xs:?}");
+    }
+
+    /// Three faces near one edge: two share it exactly, a third is one bin off at both ends. The plain
+    /// weld closes the gap and gives the edge three faces; the manifold weld merges one end only.
+    #[test]
+    fn manifold_weld_never_gives_an_edge_a_third_face() {
+        let vb = v(64);
+        // Tokens z, y, x; A = (0,0,0), B = (10,0,0) as (x, y, z).
+        let f1 = [0, 0, 0, 0, 0, 10, 0, 10, 5];
+        let f2 = [0, 0, 0, 0, 0, 10, 10, 0, 5];
+        // A' = (0,0,1) ≈ A, B' = (10,1,0) ≈ B, and E away from both.
+        let f3 = [1, 0, 0, 0, 1, 10, 0, 20, 20];
+        let toks: Vec<u32> = [f1, f2, f3].concat();
+        let report = |o| crate::topology::topology(&detokenize(&toks, vb, &o));
+        let plain = report(DecodeOptions::welding(1, false));
+        assert_eq!((plain.faces, plain.non_manifold_edges), (3, 1));
+        let guarded = report(DecodeOptions::welding(1, true));
+        assert_eq!((guarded.faces, guarded.non_manifold_edges, guarded.vertices), (3, 0, 6), "A' merged, B' kept");
+        // Where no merge crowds an edge, both welds agree.
+        let near = [f1, [1, 0, 0, 0, 1, 10, 0, 20, 20]].concat();
+        assert_eq!(
+            detokenize(&near, vb, &DecodeOptions::welding(1, false)),
+            detokenize(&near, vb, &DecodeOptions::welding(1, true))
+        );
     }
 
     proptest! {
         #[test]
         fn never_panics(toks in prop::collection::vec(0u32..40, 0..300), bins in 2u32..40, weld in 0u32..4) {
-            let m = detokenize(&toks, v(bins), &DecodeOptions { weld });
+            let m = detokenize(&toks, v(bins), &DecodeOptions::welding(weld, false));
             prop_assert!(m.num_faces() <= toks.len() / 9);
             for p in m.vertices() {
                 prop_assert!(p.iter().all(|c| (-0.5..=0.5).contains(c)));

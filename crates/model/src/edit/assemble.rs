@@ -45,8 +45,8 @@ fn neighbourhood(cell: [u32; 3], radius: u32, bins: u32) -> Vec<[u32; 3]> {
 }
 
 /// Assemble `kept` (the kept faces with only their vertices, in the input's coordinates) and the new
-/// slots of `canvas` as sampled in `tokens`. The new faces are detokenized alone with `weld` (as
-/// generate decodes), each of their vertices within `weld` bins of a kept vertex's cell becomes the
+/// slots of `canvas` as sampled in `tokens`. The new faces are detokenized alone with `decode` (as
+/// generate decodes), each of their vertices within `decode.weld` bins of a kept vertex's cell becomes the
 /// nearest such kept vertex, and new faces that then collapse (a repeated corner, or collinear on
 /// the grid), repeat a face or give an edge a third face are dropped.
 pub(super) fn assemble(
@@ -55,11 +55,11 @@ pub(super) fn assemble(
     vocab: Vocab,
     tokens: &TokenSeq,
     canvas: &Canvas,
-    weld: u32,
+    decode: DecodeOptions,
 ) -> Result<Assembled> {
     let new_tokens: Vec<u32> =
         canvas.slots().iter().zip(tokens.faces()).filter(|(s, _)| **s == Slot::New).flat_map(|(_, f)| *f).collect();
-    let decoded = detokenize(&new_tokens, vocab, &DecodeOptions { weld });
+    let decoded = detokenize(&new_tokens, vocab, &decode);
 
     // The kept vertex of each grid cell (the first one, where the input has several in a cell).
     let mut kept_at: HashMap<[u32; 3], u32> = HashMap::with_capacity(kept.num_vertices());
@@ -75,7 +75,7 @@ pub(super) fn assemble(
         .iter()
         .map(|&u| {
             let cell = u.map(|c| vocab.quantize(c as f64));
-            match neighbourhood(cell, weld, vocab.bins()).iter().find_map(|c| kept_at.get(c)) {
+            match neighbourhood(cell, decode.weld, vocab.bins()).iter().find_map(|c| kept_at.get(c)) {
                 Some(&i) => i,
                 None => {
                     vertices.push(geom::to32(frame.from_unit(geom::to64(u))));

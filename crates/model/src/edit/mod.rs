@@ -231,7 +231,7 @@ impl Model {
             ))
         })?;
         let tokens = self.network().sample_canvas(&cond.cloud, &canvas, opts, on_step)?;
-        let a = assemble::assemble(kept, &cond.frame, vocab, &tokens, &canvas, opts.weld)?;
+        let a = assemble::assemble(kept, &cond.frame, vocab, &tokens, &canvas, opts.decode_options())?;
         let unit = cond.frame.mesh_to_unit(&a.mesh)?;
         Ok(Edit {
             tokens: tokenize_in(&a.mesh, cond.frame, vocab).tokens,
@@ -255,6 +255,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use tssr_mesh::geom::Aabb;
     use tssr_mesh::shapes::{procedural, ShapeOptions};
+    use tssr_mesh::tokenizer::DecodeOptions;
     use tssr_mesh::topology::topology;
 
     fn model() -> Model {
@@ -370,12 +371,12 @@ mod tests {
             })
             .collect();
         let tokens = TokenSeq::new(tokens).unwrap();
-        let a = assemble::assemble(&kept, &frame, vocab, &tokens, &canvas, 1).unwrap();
+        let a = assemble::assemble(&kept, &frame, vocab, &tokens, &canvas, DecodeOptions::welding(1, false)).unwrap();
         assert_eq!(a.mesh.num_faces(), 2);
         let f = a.mesh.faces()[1];
         assert!(f.contains(&2), "within 1 bin of vertex 2: reused {f:?}");
         assert_eq!(a.mesh.num_vertices(), 5, "the other two corners are new");
-        let exact = assemble::assemble(&kept, &frame, vocab, &tokens, &canvas, 0).unwrap();
+        let exact = assemble::assemble(&kept, &frame, vocab, &tokens, &canvas, DecodeOptions::exact()).unwrap();
         assert_eq!(exact.mesh.num_vertices(), 6, "weld 0: only an exact cell is reused (none here)");
     }
 

@@ -5,7 +5,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tssr_mesh::tokenizer::{FaceCount, FaceGrammar, TokenSeq, Vocab, TOKENS_PER_FACE};
+use tssr_mesh::tokenizer::{DecodeOptions, FaceCount, FaceGrammar, TokenSeq, Vocab, TOKENS_PER_FACE};
 use tssr_mesh::PointCloud;
 
 use super::canvas::Canvas;
@@ -73,6 +73,11 @@ pub struct SamplerOptions {
     /// Weld vertices within this many bins when the tokens are decoded into a mesh (0: the exact
     /// detokenizer).
     pub weld: u32,
+    /// Welding skips a merge that would give an edge a third face
+    /// ([`DecodeOptions::manifold_weld`]; an addition, off = every merge within `weld` bins).
+    /// Settings stored before it existed read as off.
+    #[serde(default)]
+    pub manifold_weld: bool,
     /// After decoding, keep at most two faces per edge (and no repeated face), dropping the later
     /// ones ([`tssr_mesh::topology::keep_manifold_edges`]; an addition, off = the decoded mesh).
     pub manifold: bool,
@@ -98,9 +103,21 @@ impl Default for SamplerOptions {
             early_stop: true,
             top_k: 0,
             seed: 0,
-            weld: 1,
+            // Welding within 2 bins, skipping merges that would crowd an edge, on 64 validation
+            // shapes (stage-5 model), against within 1 bin unguarded: median F1 0.400 → 0.422, outputs
+            // without a non-manifold edge 25 % → 100 %, faces out / asked 0.95 → 0.99; more cracks
+            // (median boundary edges 43 → 77) (docs/results.md, levers).
+            weld: 2,
+            manifold_weld: true,
             manifold: false,
         }
+    }
+}
+
+impl SamplerOptions {
+    /// How the sampled tokens are decoded into a mesh.
+    pub fn decode_options(&self) -> DecodeOptions {
+        DecodeOptions::welding(self.weld, self.manifold_weld)
     }
 }
 
@@ -516,6 +533,7 @@ mod tests {
                     top_k: 0,
                     seed: 2,
                     weld: 1,
+                    manifold_weld: false,
                     manifold: false,
                 };
                 let mut seen = Vec::new();

@@ -244,7 +244,7 @@ mod tests {
         crate::test_util::shape_batch(cfg, 0, 40)
     }
 
-    /// One step changes the weights and lowers the loss of the same noised batch.
+    /// One step changes the weights and lowers the mask loss of the same noised batch.
     #[test]
     fn one_step_lowers_the_loss_on_a_fixed_batch() {
         let cfg = Config::micro();
@@ -258,7 +258,9 @@ mod tests {
         let after: Vec<f32> = vm.all_vars()[0].flatten_all().unwrap().to_vec1().unwrap();
         assert_ne!(before, after, "the step must change the weights");
         let second = train_step(&net, &b, &mut opt, &opts, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9)).unwrap();
-        assert!(second.total < first.total, "{} → {}", first.total, second.total);
+        // L_mask: the same noised inputs both times (the same seed), so it must fall. (The total
+        // also holds L_uniform on the sculptor's own samples, which change with the weights.)
+        assert!(second.mask < first.mask, "{} → {}", first.mask, second.mask);
         for l in [first.mask, first.uniform, first.phi, first.connection] {
             assert!(l.is_finite() && l >= 0.0, "{first:?}");
         }

@@ -254,6 +254,7 @@ def _options(
     sigma: Any,
     method: Any,
     weld: Any,
+    manifold_weld: Any,
     manifold: Any,
     remask_invalid: Any,
     face_grammar: Any,
@@ -274,6 +275,7 @@ def _options(
         early_stop=_opt_bool(early_stop, "early_stop"),
         top_k=_int(top_k, "top_k"),
         weld=_opt_int(weld, "weld", 0, 8),
+        manifold_weld=_opt_bool(manifold_weld, "manifold_weld"),
         manifold=_opt_bool(manifold, "manifold"),
         seed=_int(seed, "seed", 0, _U64_MAX),
     )
@@ -413,6 +415,7 @@ class Model:
         method: str = "hybrid",
         up: str = "y",
         weld: Optional[int] = None,
+        manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -438,7 +441,9 @@ class Model:
             method: ``"hybrid"`` (Algorithm 2), ``"mask-only"`` (the sculptor alone) or
                 ``"released"`` (the authors' released sampler).
             up: the source's up axis, ``"y"`` or ``"z"`` (the output keeps it).
-            weld: merge vertices within this many bins after decoding, 0 to 8 (default 1).
+            weld: merge vertices within this many bins after decoding, 0 to 8 (default 2).
+            manifold_weld: skip a merge of the weld that would give an edge a third face
+                (default True).
             manifold: keep at most two faces per edge after decoding (default False).
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
                 (default True each; see ``tssr generate --help``).
@@ -463,8 +468,8 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
-            early_stop=early_stop, top_k=top_k,
+            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.generate(_source(source), n, options, **run))
 
@@ -482,6 +487,7 @@ class Model:
         method: str = "hybrid",
         up: str = "y",
         weld: Optional[int] = None,
+        manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -502,7 +508,7 @@ class Model:
                 mesh's own coordinates: every face with a vertex inside it (bounds included).
             faces: or the faces to regenerate: indices into ``mesh``'s faces (from 0; repeats count
                 once). Give exactly one of ``region`` and ``faces``.
-            steps, seed, temperature, sigma, method, up, weld, manifold, remask_invalid,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, remask_invalid,
             face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
                 seed seeds the sampler and the point sampling, as ``tssr inpaint --seed``).
 
@@ -527,8 +533,8 @@ class Model:
         k = _face_count(new_faces, "new_faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
-            early_stop=early_stop, top_k=top_k,
+            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         # Neither or both of region and faces: the native module's TypeError.
         box = None if region is None else _region(region)
@@ -548,6 +554,7 @@ class Model:
         method: str = "hybrid",
         up: str = "y",
         weld: Optional[int] = None,
+        manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -566,7 +573,7 @@ class Model:
             keep: the partial mesh to keep, in the same coordinates as ``source``: a path, a
                 ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``.
             faces: K, the new faces (the model's limit, :attr:`max_faces`, counts the kept faces too).
-            steps, seed, temperature, sigma, method, up, weld, manifold, remask_invalid,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, remask_invalid,
             face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
                 (``max_input_faces`` applies to both meshes).
 
@@ -585,8 +592,8 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold=manifold, remask_invalid=remask_invalid, face_grammar=face_grammar,
-            early_stop=early_stop, top_k=top_k,
+            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.complete(_source(source), _mesh_source(keep, "keep"), n, options, **run))
 

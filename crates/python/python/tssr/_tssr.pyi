@@ -52,6 +52,7 @@ class SamplerOptions:
         early_stop: Optional[bool] = None,
         top_k: int = 0,
         weld: Optional[int] = None,
+        manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         seed: int = 0,
     ) -> SamplerOptions: ...
