@@ -14,8 +14,9 @@ pub struct Args {
     /// Merge vertices within this many bins before dropping degenerate faces (0 = exact).
     #[arg(long, default_value_t = 0)]
     weld: u32,
-    /// With --weld: skip a merge that would give an edge a third face.
-    #[arg(long)]
+    /// With --weld: skip a merge that would give an edge a third face: true or false (as on
+    /// `generate`, but off by default here, where the default is the exact detokenizer).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     manifold_weld: bool,
     /// Mesh to write (obj, ply, glb), in the normalised frame, z up.
     #[arg(long)]

@@ -134,6 +134,9 @@ pub fn detokenize(tokens: &[u32], vocab: Vocab, opts: &DecodeOptions) -> Mesh {
     Mesh::new(vertices, faces).expect("bin centres are finite and indices compacted")
 }
 
+/// [`weld`]'s mark of a cell not yet assigned to a cluster (it stands for itself).
+const UNSET: u32 = u32::MAX;
+
 /// For each cell, the cell it is welded to (a merge the `guard` refuses is skipped).
 fn weld(
     cells: &[[u32; 3]],
@@ -142,7 +145,6 @@ fn weld(
     w: u32,
     mut guard: Option<&mut ManifoldGuard>,
 ) -> Vec<u32> {
-    const UNSET: u32 = u32::MAX;
     let mut order: Vec<u32> = (0..cells.len() as u32).collect();
     // Most used first; ties by (z, y, x) so the result does not depend on corner order.
     order.sort_unstable_by_key(|&c| {
@@ -163,7 +165,7 @@ fn weld(
                 return;
             }
             if let Some(&n) = cell_of.get(&q.map(|v| v as u32)) {
-                if target[n as usize] == UNSET && guard.as_deref_mut().is_none_or(|g| g.try_merge(n, c)) {
+                if target[n as usize] == UNSET && guard.as_deref_mut().is_none_or(|g| g.try_merge(n, c, &target)) {
                     target[n as usize] = c;
                 }
             }
@@ -189,16 +191,14 @@ fn weld(
     target
 }
 
-/// The faces as welding changes them, for [`DecodeOptions::manifold_weld`]: every corner's current
-/// representative, how many faces have each distinct vertex set, and on how many distinct faces
-/// each edge lies. A face whose corners merge or fall on one line is gone (as the output drops it).
+/// The faces as welding changes them, for [`DecodeOptions::manifold_weld`]: how many faces have each
+/// distinct vertex set under [`weld`]'s current clusters, and on how many distinct faces each edge
+/// lies. A face whose corners merge or fall on one line is gone (as the output drops it).
 struct ManifoldGuard<'a> {
     cells: &'a [[u32; 3]],
     faces: &'a [[u32; 3]],
     /// Faces per corner cell.
     incident: Vec<Vec<usize>>,
-    /// Current representative of each cell.
-    rep: Vec<u32>,
     /// Alive faces per sorted vertex set.
     keys: HashMap<[u32; 3], u32>,
     /// Distinct alive faces per edge (sorted pair).
@@ -215,25 +215,19 @@ impl<'a> ManifoldGuard<'a> {
                 }
             }
         }
-        let mut g = ManifoldGuard {
-            cells,
-            faces,
-            incident,
-            rep: (0..cells.len() as u32).collect(),
-            keys: HashMap::new(),
-            edges: HashMap::new(),
-        };
+        let mut g = ManifoldGuard { cells, faces, incident, keys: HashMap::new(), edges: HashMap::new() };
         for i in 0..faces.len() {
-            if let Some(k) = g.key(i) {
+            if let Some(k) = g.key(i, |v| v) {
                 g.add(k);
             }
         }
         g
     }
 
-    /// Face `i`'s sorted vertex set under the current representatives, `None` when it is gone.
-    fn key(&self, i: usize) -> Option<[u32; 3]> {
-        let [a, b, c] = self.faces[i].map(|v| self.rep[v as usize]);
+    /// Face `i`'s sorted vertex set with each corner cell replaced by `rep` of it, `None` when the
+    /// face is gone.
+    fn key(&self, i: usize, rep: impl Fn(u32) -> u32) -> Option<[u32; 3]> {
+        let [a, b, c] = self.faces[i].map(rep);
         if a == b
             || b == c
             || a == c
@@ -281,13 +275,18 @@ impl<'a> ManifoldGuard<'a> {
         self.edges.get(e).copied().unwrap_or(0)
     }
 
-    /// Welds cell `n` (still its own representative) into `c` unless that gives an edge more than
-    /// two distinct faces (and more than it had); `false`, with nothing changed, then.
-    fn try_merge(&mut self, n: u32, c: u32) -> bool {
-        let faces = std::mem::take(&mut self.incident[n as usize]);
-        let before: Vec<[u32; 3]> = faces.iter().filter_map(|&i| self.key(i)).collect();
-        self.rep[n as usize] = c;
-        let after: Vec<[u32; 3]> = faces.iter().filter_map(|&i| self.key(i)).collect();
+    /// Counts cell `n` (still unassigned in `target`, [`weld`]'s clusters so far) as welded into `c`
+    /// unless that gives an edge more than two distinct faces (and more than it had); `false`, with
+    /// nothing changed, then.
+    fn try_merge(&mut self, n: u32, c: u32, target: &[u32]) -> bool {
+        let rep = |v: u32| match target[v as usize] {
+            UNSET => v,
+            t => t,
+        };
+        let faces = &self.incident[n as usize];
+        let before: Vec<[u32; 3]> = faces.iter().filter_map(|&i| self.key(i, rep)).collect();
+        let after: Vec<[u32; 3]> =
+            faces.iter().filter_map(|&i| self.key(i, |v| if v == n { c } else { rep(v) })).collect();
         let mut touched: Vec<(u32, u32)> = before.iter().chain(&after).flat_map(|&k| Self::edges_of(k)).collect();
         touched.sort_unstable();
         touched.dedup();
@@ -297,10 +296,8 @@ impl<'a> ManifoldGuard<'a> {
         let ok = touched.iter().zip(&counts).all(|(e, &was)| self.edge_count(e) <= was.max(2));
         if !ok {
             after.iter().for_each(|&k| self.remove(k));
-            self.rep[n as usize] = n;
             before.iter().for_each(|&k| self.add(k));
         }
-        self.incident[n as usize] = faces;
         ok
     }
 }
