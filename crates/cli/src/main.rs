@@ -50,6 +50,9 @@ enum Command {
     Inpaint(Box<commands::inpaint::Args>),
     /// Evaluate a model on held-out shapes or meshes (method.md §6): CSV, JSON, Markdown, HTML.
     Eval(Box<commands::eval::Args>),
+    /// Held-out masked-token accuracy of a checkpoint, also with the point clouds swapped between
+    /// shapes (is the point cloud used?).
+    Validate(commands::validate::Args),
     /// A training checkpoint → a weights-only inference checkpoint.
     Export(commands::export::Args),
     /// The authors' released checkpoint folder → a tssr checkpoint (model commands also take the folder).
@@ -109,6 +112,7 @@ fn main() -> ExitCode {
         Command::Generate(a) => commands::generate::run(*a),
         Command::Inpaint(a) => commands::inpaint::run(*a),
         Command::Eval(a) => commands::eval::run(*a),
+        Command::Validate(a) => commands::validate::run(a),
         Command::Export(a) => commands::export::run(a),
         Command::Import(a) => commands::import::run(a),
         Command::Official(o) => commands::official::run(o),

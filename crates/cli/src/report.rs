@@ -158,7 +158,7 @@ fn csv(rows: &[Row]) -> String {
 /// The settings line of the report (the summary `s` gives the number of meshes).
 fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
     format!(
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}, vertex fit {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -170,16 +170,29 @@ fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
         o.sampler.weld,
         o.sampler.manifold_weld,
         o.sampler.manifold,
+        o.sampler.fit,
         o.metric_points
     )
 }
 
 /// The note under the summary table (`clean`: how the column's name is written).
 fn note(s: &Summary, clean: &str) -> String {
-    format!(
+    let mut note = format!(
         "Means; {clean}: no degenerate and no non-manifold faces. Median CD-L1 {:.4}, median NC {:.4}.",
         s.median.cd_l1, s.median.nc
-    )
+    );
+    if let Some(g) = s.grid_offsets.filter(|g| g.total() > 0) {
+        let share = |k: usize| 100.0 * k as f64 / g.total() as f64;
+        let _ = write!(
+            note,
+            " Sampled vertices against the ground truth's on the grid (before welding and fitting): {:.0} % on one, \
+             {:.0} % one bin off, {:.0} % farther.",
+            share(g.exact),
+            share(g.one_bin),
+            share(g.farther)
+        );
+    }
+    note
 }
 
 /// The report: settings, one summary line per `(label, summary)` (the model's first), the rows.

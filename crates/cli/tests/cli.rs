@@ -203,6 +203,17 @@ fn train_resume_generate_and_eval() {
     assert!(page.contains("<table class=\"sortable\" id=\"mesh-table\""), "no mesh table");
     assert_eq!(page.matches("<script type=\"application/json\" class=\"scene\">").count(), 2);
 
+    // The point-cloud swap diagnostic scores the run's own validation shapes, then swapped clouds.
+    let o = tssr(&["validate", "--checkpoint", s(&ckpt), "--items", "2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((&v["items"], &v["from_run"]), (&serde_json::json!(2), &serde_json::json!(true)));
+    let acc = |k: &str| v[k]["masked_accuracy"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&acc("own_clouds")) && (0.0..=1.0).contains(&acc("swapped_clouds")));
+    assert_ne!(v["own_clouds"]["mask_loss"], v["swapped_clouds"]["mask_loss"]);
+    let o = tssr(&["validate", "--checkpoint", s(&ckpt), "--items", "1"]);
+    assert!(!o.status.success() && stderr(&o).contains("--items must be at least 2"), "{}", stderr(&o));
+
     // Refused requests: each a clear error, nothing written.
     let garbage = d.join("garbage.safetensors");
     std::fs::write(&garbage, b"not a checkpoint at all").unwrap();
@@ -220,6 +231,7 @@ fn train_resume_generate_and_eval() {
         (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "0"], "--faces"),
         (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "31"], "at most 30"),
         (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "5", "--temperature=-1"], "temperature"),
+        (vec!["--checkpoint", s(&ckpt), "--input", s(&tetra), "--faces", "5", "--fit", "9"], "--fit"),
     ];
     for (args, needle) in cases {
         let mut full = vec!["generate", "--out", s(&refused)];

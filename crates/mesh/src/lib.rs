@@ -5,6 +5,7 @@
 //! - [`tokenizer`]: the Meshtron tokenizer of method.md §1 (normalise → quantise → clean → sort → emit),
 //!   and the authors' released one (official-format.md §5, [`tokenizer::released`]).
 //! - [`pointcloud`]: area-uniform surface samples with normals, farthest-point sampling, point IO.
+//! - [`fit`]: decoded vertices moved (within a bin or two) to fit the input points.
 //! - [`metrics`]: HD, CD-L1, CD-L2, NC, F1 of method.md §6 through a [`bvh`]; the [`topology`] report.
 //! - [`shapes`]: a seeded generator of artist-like low-poly shapes.
 //! - `render` (default feature `render`): flat-shaded PNG renders, multi-view sheets, line charts.
@@ -19,6 +20,7 @@ pub mod atomic;
 pub mod pointcloud;
 pub use pointcloud::PointCloud;
 pub mod bvh;
+pub mod fit;
 pub mod io;
 pub mod metrics;
 #[cfg(feature = "render")]

@@ -157,6 +157,64 @@ pub struct Row {
     pub topology: TopologyReport,
     /// Wall time of the generation, seconds.
     pub seconds: f64,
+    /// The sampled vertices against the ground truth's on the grid (`None` where not measured).
+    #[serde(default)]
+    pub grid_offsets: Option<GridOffsets>,
+}
+
+/// Where the sampled vertices landed against the ground truth's on the grid (the quality issue's
+/// "how often are token errors ±1 bin?"): each distinct vertex of the sampled tokens, by its
+/// Chebyshev distance in bins to the nearest ground-truth vertex. A vertex one bin off is what
+/// vertex fitting ([`SamplerOptions::fit`]) can repair; one farther off is a wrong vertex.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GridOffsets {
+    /// On a ground-truth vertex.
+    pub exact: usize,
+    /// One bin off on some axis, no more on any.
+    pub one_bin: usize,
+    /// Two bins or more off.
+    pub farther: usize,
+}
+
+impl GridOffsets {
+    /// Classify the distinct vertices of `sampled` against those of `truth` (token sequences of
+    /// the same frame and `vocab`; a vertex with a non-coordinate token, e.g. [MASK], is skipped).
+    pub fn of(sampled: &[u32], truth: &[u32], vocab: Vocab) -> GridOffsets {
+        let vertices = |tokens: &[u32]| -> std::collections::BTreeSet<[u32; 3]> {
+            tokens
+                .chunks_exact(3)
+                .filter(|v| v.iter().all(|&t| vocab.is_coord(t)))
+                .map(|v| [v[0], v[1], v[2]])
+                .collect()
+        };
+        let truth = vertices(truth);
+        let mut out = GridOffsets::default();
+        for v in vertices(sampled) {
+            let nearest = truth.iter().map(|t| (0..3).map(|k| v[k].abs_diff(t[k])).max().unwrap_or(0)).min();
+            match nearest {
+                Some(0) => out.exact += 1,
+                Some(1) => out.one_bin += 1,
+                _ => out.farther += 1,
+            }
+        }
+        out
+    }
+
+    /// Vertices classified.
+    pub fn total(&self) -> usize {
+        self.exact + self.one_bin + self.farther
+    }
+}
+
+impl std::ops::Add for GridOffsets {
+    type Output = GridOffsets;
+    fn add(self, o: GridOffsets) -> GridOffsets {
+        GridOffsets {
+            exact: self.exact + o.exact,
+            one_bin: self.one_bin + o.one_bin,
+            farther: self.farther + o.farther,
+        }
+    }
 }
 
 impl Row {
@@ -214,6 +272,7 @@ pub fn evaluate(model: &Model, case: &Case, i: u64, opts: &EvalOptions) -> Resul
         metrics,
         topology: topology(&generation.mesh),
         seconds,
+        grid_offsets: Some(GridOffsets::of(generation.tokens.as_slice(), gt_tokens.as_slice(), vocab)),
     };
     Ok(Outcome { row, condition, generation })
 }
@@ -240,6 +299,7 @@ pub fn ceiling(bins: u32, case: &Case, i: u64, opts: &EvalOptions) -> Result<Row
         metrics,
         topology: topology(&mesh),
         seconds: 0.0,
+        grid_offsets: Some(GridOffsets::of(tokens.as_slice(), tokens.as_slice(), vocab)),
     })
 }
 
@@ -263,6 +323,9 @@ pub struct Summary {
     pub faces_out_over_asked: f64,
     /// Mean generation wall time per mesh, seconds.
     pub seconds_per_mesh: f64,
+    /// The rows' [`GridOffsets`] added up (`None` where no row has them).
+    #[serde(default)]
+    pub grid_offsets: Option<GridOffsets>,
 }
 
 fn mean(v: Vec<f64>) -> f64 {
@@ -309,6 +372,7 @@ pub fn summarize(rows: &[Row]) -> Summary {
         watertight: rows.iter().filter(|r| r.topology.watertight).count() as f64 / n,
         faces_out_over_asked: rows.iter().map(|r| r.faces_out as f64 / r.faces_asked as f64).sum::<f64>() / n,
         seconds_per_mesh: rows.iter().map(|r| r.seconds).sum::<f64>() / n,
+        grid_offsets: rows.iter().filter_map(|r| r.grid_offsets).reduce(|a, b| a + b),
     }
 }
 
@@ -318,6 +382,21 @@ mod tests {
     use crate::nn::init::seeded_network;
     use crate::Config;
     use candle_core::Device;
+
+    #[test]
+    fn grid_offsets_count_each_distinct_vertex_by_its_bins_to_the_truth() {
+        let vocab = Vocab::new(8).unwrap();
+        let truth = [0, 0, 0, 4, 4, 4, 0, 4, 0];
+        // [0,0,0] exact (twice: counted once), [1,0,0] one bin, [4,5,3] one bin, [7,7,7] farther,
+        // and a vertex with [MASK] skipped.
+        let m = vocab.mask();
+        let sampled = [0, 0, 0, 1, 0, 0, 4, 5, 3, 0, 0, 0, 7, 7, 7, m, 0, 0];
+        let g = GridOffsets::of(&sampled, &truth, vocab);
+        assert_eq!(g, GridOffsets { exact: 1, one_bin: 2, farther: 1 });
+        assert_eq!(GridOffsets::of(&truth, &truth, vocab), GridOffsets { exact: 3, one_bin: 0, farther: 0 });
+        assert_eq!(GridOffsets::of(&sampled, &[], vocab).farther, 4, "nothing to be near");
+        assert_eq!((g + g).total(), 8);
+    }
 
     #[test]
     fn strategies_ask_for_the_right_counts() {

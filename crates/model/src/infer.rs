@@ -14,6 +14,7 @@ use candle_nn::VarBuilder;
 use rand::seq::index::sample as sample_indices;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tssr_mesh::fit::{fit_vertices, FitOptions, FitReport};
 use tssr_mesh::io::Input;
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
@@ -121,6 +122,8 @@ pub struct Generation {
     /// Faces dropped after decoding to keep every edge to at most two faces (with
     /// [`SamplerOptions::manifold`]).
     pub non_manifold_dropped: usize,
+    /// What fitting the vertices to the input points did (with [`SamplerOptions::fit`]).
+    pub fit: Option<FitReport>,
     /// The same mesh in the input's frame.
     pub mesh: Mesh,
 }
@@ -196,7 +199,7 @@ impl Model {
 
     /// Algorithm 2 for `faces` faces on `cond` (the AR baseline: decoding until [EOS] or `faces`
     /// faces, with `opts`' temperature and seed), decoded with vertices welded within `opts.weld`
-    /// bins.
+    /// bins, then (with `opts.manifold`, `opts.fit`) filtered and fitted to `cond`'s points.
     pub fn generate(
         &self,
         cond: &Condition,
@@ -211,8 +214,16 @@ impl Model {
             true => keep_manifold_edges(&decoded),
             false => (decoded, 0),
         };
+        let (unit, fit) = match opts.fit > 0.0 {
+            true => {
+                let fit = FitOptions::for_bins(self.config().bins, opts.fit);
+                let (fitted, report) = fit_vertices(&unit, &cond.cloud, &fit);
+                (fitted, Some(report))
+            }
+            false => (unit, None),
+        };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, mesh })
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
@@ -255,6 +266,26 @@ mod tests {
         }
         let ob = g.unit.bbox();
         assert!(ob.max.iter().all(|&c| c <= 0.5 + 1e-6));
+    }
+
+    #[test]
+    fn fitting_moves_vertices_within_the_shift_and_keeps_the_faces() {
+        let m = model();
+        let shape = tssr_mesh::shapes::procedural(5, &Default::default()).mesh;
+        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
+        let faces = FaceCount::new(12).unwrap();
+        let grid = SamplerOptions { steps: 3, weld: 0, fit: 0.0, ..Default::default() };
+        let on_grid = m.generate(&cond, faces, &grid, |_| {}).unwrap();
+        assert!(on_grid.fit.is_none());
+        let fitted = m.generate(&cond, faces, &SamplerOptions { fit: 1.5, ..grid }, |_| {}).unwrap();
+        assert_eq!(fitted.tokens, on_grid.tokens, "fitting happens after sampling");
+        assert_eq!(fitted.unit.faces(), on_grid.unit.faces());
+        let bin = 1.0 / f64::from(m.config().bins);
+        for (a, b) in fitted.unit.vertices().iter().zip(on_grid.unit.vertices()) {
+            assert!((0..3).all(|k| f64::from((a[k] - b[k]).abs()) <= 1.5 * bin + 1e-6), "{a:?} from {b:?}");
+        }
+        let report = fitted.fit.expect("a fit report");
+        assert!(report.largest_move <= 1.5 * bin * 3f64.sqrt() + 1e-6, "{report:?}");
     }
 
     #[test]

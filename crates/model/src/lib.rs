@@ -43,7 +43,7 @@ pub use edit::{evaluate_edit, Edit, EditOptions, EditOutcome, EditRow, EditTask,
 pub use error::{ModelError, Result};
 pub use eval::{
     ceiling, evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions,
-    FaceStrategy, HeldOut, Outcome, Row, Summary,
+    FaceStrategy, GridOffsets, HeldOut, Outcome, Row, Summary,
 };
 pub use infer::{Condition, Generation, Model};
 pub use params::{parameter_counts, parameter_shapes};

@@ -160,6 +160,7 @@ impl Model {
         info.set_item("faces_generated", generation.tokens.num_faces())?;
         info.set_item("steps", ran.steps)?;
         info.set_item("non_manifold_dropped", generation.non_manifold_dropped)?;
+        info.set_item("vertices_fitted", generation.fit.map(|f| f.vertices_moved))?;
         info.set_item("seconds", ran.seconds)?;
         info.set_item("seed", opts.seed)?;
         Ok((mesh_arrays(py, generation.mesh), tokens_array(py, &generation.tokens), info))
@@ -274,6 +275,7 @@ fn edit_result(py: Python<'_>, ran: Ran<Edit>, seed: u64) -> PyResult<Generated<
     info.set_item("new_asked", edit.new_asked)?;
     info.set_item("collapsed", edit.collapsed)?;
     info.set_item("non_manifold_dropped", edit.non_manifold_dropped)?;
+    info.set_item("vertices_fitted", edit.fit.map(|f| f.vertices_moved))?;
     info.set_item("steps", ran.steps)?;
     info.set_item("seconds", ran.seconds)?;
     info.set_item("seed", seed)?;

@@ -35,7 +35,7 @@ impl Options {
     #[new]
     #[pyo3(signature = (
         *, steps=None, sigma=None, temperature=None, method=String::from("hybrid"), remask_invalid=None,
-        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, seed=0
+        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, fit=None, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -50,6 +50,7 @@ impl Options {
         weld: Option<u32>,
         manifold_weld: Option<bool>,
         manifold: Option<bool>,
+        fit: Option<f64>,
         seed: u64,
     ) -> PyResult<Self> {
         let d = tssr_model::SamplerOptions::default();
@@ -75,6 +76,13 @@ impl Options {
         if !(temperature.is_finite() && temperature >= 0.0) {
             return Err(invalid(format!("temperature must be a finite number ≥ 0, got {temperature}")));
         }
+        let fit = fit.unwrap_or(d.fit);
+        if !(fit.is_finite() && (0.0..=tssr_model::SamplerOptions::MAX_FIT).contains(&fit)) {
+            return Err(invalid(format!(
+                "fit must be a number of bins in 0..={}, got {fit}",
+                tssr_model::SamplerOptions::MAX_FIT
+            )));
+        }
         let weld = weld.unwrap_or(d.weld);
         if weld > MAX_WELD {
             return Err(invalid(format!("weld: {weld} is not in 0..={MAX_WELD}")));
@@ -94,6 +102,7 @@ impl Options {
             weld,
             manifold_weld: manifold_weld.unwrap_or(d.manifold_weld),
             manifold: manifold.unwrap_or(d.manifold),
+            fit,
         }))
     }
 }

@@ -147,6 +147,8 @@ def test_sources_of_the_wrong_kind_are_type_errors(model):
         (10, ["--temperature", -1], {"temperature": -1}),
         (10, ["--sigma", "nan"], {"sigma": float("nan")}),
         (10, ["--temperature", "inf"], {"temperature": float("inf")}),
+        (10, ["--fit", 9], {"fit": 9}),
+        (10, ["--fit", -1], {"fit": -1}),
     ],
 )
 def test_bad_options_are_value_errors_with_the_cli_message(model, cli_error, tmp_path, barrel, faces, flags, kwargs):

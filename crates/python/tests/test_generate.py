@@ -90,6 +90,8 @@ def test_sampler_options_are_the_cli_flags(model, run_cli, tmp_path, cabinet):
         (dict(up="z", remask_invalid=False, face_grammar=False, early_stop=False), ["--up", "z", "--remask-invalid", "false", "--face-grammar", "false", "--early-stop", "false"]),
         (dict(method="released", steps=6), ["--method", "released", "--steps", 6]),
         (dict(weld=3, manifold_weld=False), ["--weld", 3, "--manifold-weld", "false"]),
+        (dict(fit=2.5), ["--fit", 2.5]),
+        (dict(fit=0), ["--fit", 0]),
     ]
     for k, (kwargs, flags) in enumerate(cases):
         want = cli_generate(run_cli, tmp_path, cabinet, 20, 11 + k, *flags)

@@ -61,6 +61,10 @@ pub struct SamplerArgs {
     /// Welding skips a merge that would give an edge a third face: true or false.
     #[arg(long, default_value_t = SamplerOptions::default().manifold_weld, action = clap::ArgAction::Set)]
     pub manifold_weld: bool,
+    /// After decoding, move each vertex by up to this many bins per axis to fit the input points
+    /// (never flipping a face; 0: off, the vertices stay on the grid).
+    #[arg(long, value_name = "BINS", default_value_t = SamplerOptions::default().fit, allow_negative_numbers = true)]
+    pub fit: f64,
 }
 
 impl SamplerArgs {
@@ -70,6 +74,12 @@ impl SamplerArgs {
             self.temperature.is_finite() && self.temperature >= 0.0,
             "--temperature must be a finite number ≥ 0, got {}",
             self.temperature
+        );
+        anyhow::ensure!(
+            self.fit.is_finite() && (0.0..=SamplerOptions::MAX_FIT).contains(&self.fit),
+            "--fit must be a number of bins in 0..={}, got {}",
+            SamplerOptions::MAX_FIT,
+            self.fit
         );
         let (method, steps) = match self.method {
             MethodArg::Hybrid => (Method::Hybrid, SamplerOptions::default().steps),
@@ -90,6 +100,7 @@ impl SamplerArgs {
             weld: self.weld,
             manifold_weld: self.manifold_weld,
             manifold: self.manifold,
+            fit: self.fit,
         })
     }
 }

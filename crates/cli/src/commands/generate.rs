@@ -156,7 +156,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){} \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{} \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
@@ -168,6 +168,14 @@ pub fn run(a: Args) -> Result<()> {
         match opts.manifold {
             true => format!(" and {} dropped to keep edges manifold", generation.non_manifold_dropped),
             false => String::new(),
+        },
+        match generation.fit {
+            Some(fit) => format!(
+                ", {} vertices fitted to the input points (largest move {:.2} bins)",
+                fit.vertices_moved,
+                fit.largest_move * f64::from(model.config().bins)
+            ),
+            None => String::new(),
         },
         out.num_vertices(),
         topo.non_manifold_edges,

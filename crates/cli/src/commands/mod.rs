@@ -15,6 +15,7 @@ pub mod sample;
 pub mod shapes;
 pub mod tokenize;
 pub mod train;
+pub mod validate;
 
 use std::path::Path;
 

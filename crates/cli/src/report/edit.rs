@@ -41,6 +41,7 @@ impl Summaries {
                     metrics: pick(r),
                     topology: r.topology,
                     seconds: r.seconds,
+                    grid_offsets: None,
                 })
                 .collect()
         };

@@ -389,6 +389,7 @@ mod tests {
             metrics: f1.map(|f1| Metrics { hd: 0.1, cd_l1: 0.05, cd_l2: 1.5, nc: 0.9, f1 }),
             topology: topology(out),
             seconds: 0.25,
+            grid_offsets: None,
         }
     }
 

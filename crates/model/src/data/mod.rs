@@ -37,6 +37,15 @@ pub const TAG_INIT: u64 = 7;
 /// See [`TAG_NOISE`].
 pub const TAG_VALIDATION: u64 = 8;
 
+/// `items` with each one's point cloud replaced by the next one's (the last takes the first's): the
+/// input of the quality issue's "is the point cloud used?" diagnostic (`tssr validate`), on which a
+/// model that reads its input scores worse and one that ignores it scores the same. Fewer than two
+/// items come back as they are.
+pub fn with_clouds_shifted(items: &[Item]) -> Vec<Item> {
+    let n = items.len();
+    (0..n).map(|i| Item { cloud: items[(i + 1) % n].cloud.clone(), ..items[i].clone() }).collect()
+}
+
 /// Seeds of procedural *training* shapes are below this; evaluation uses seeds at or above it, so
 /// held-out shapes are never trained on.
 pub const HELD_OUT_SEED_BASE: u64 = 1 << 40;

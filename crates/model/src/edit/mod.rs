@@ -12,6 +12,7 @@ pub use eval::{evaluate_edit, EditOutcome, EditRow, EditTask};
 pub use region::Region;
 
 use tssr_mesh::bvh::Bvh;
+use tssr_mesh::fit::{fit_vertices_after, FitOptions, FitReport};
 use tssr_mesh::io::Input;
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize_in, Convention, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
@@ -44,6 +45,9 @@ pub struct Edit {
     pub collapsed: usize,
     /// New faces dropped because they would give an edge a third face or repeat a face.
     pub non_manifold_dropped: usize,
+    /// What fitting the new vertices to the input points did (with [`SamplerOptions::fit`]; the
+    /// kept vertices never move).
+    pub fit: Option<FitReport>,
 }
 
 /// How an edit reads its input and samples.
@@ -232,18 +236,40 @@ impl Model {
         })?;
         let tokens = self.network().sample_canvas(&cond.cloud, &canvas, opts, on_step)?;
         let a = assemble::assemble(kept, &cond.frame, vocab, &tokens, &canvas, opts.decode_options())?;
-        let unit = cond.frame.mesh_to_unit(&a.mesh)?;
+        let (mesh, fit) = match opts.fit > 0.0 {
+            true => {
+                let (mesh, report) = fit_new_vertices(&a.mesh, kept.num_vertices(), cond, vocab, opts.fit)?;
+                (mesh, Some(report))
+            }
+            false => (a.mesh, None),
+        };
+        let unit = cond.frame.mesh_to_unit(&mesh)?;
         Ok(Edit {
-            tokens: tokenize_in(&a.mesh, cond.frame, vocab).tokens,
+            tokens: tokenize_in(&mesh, cond.frame, vocab).tokens,
             unit,
             frame: cond.frame,
-            mesh: a.mesh,
+            mesh,
             kept_faces: kept.num_faces(),
             new_asked: k,
             collapsed: a.collapsed,
             non_manifold_dropped: a.non_manifold_dropped,
+            fit,
         })
     }
+}
+
+/// `mesh` (in the input's frame, its first `kept` vertices the kept ones) with the other vertices
+/// moved by up to `shift` bins to fit `cond`'s points; the kept vertices stay bit for bit (they are
+/// not even mapped to the unit frame and back).
+fn fit_new_vertices(mesh: &Mesh, kept: usize, cond: &Condition, vocab: Vocab, shift: f64) -> Result<(Mesh, FitReport)> {
+    let unit = cond.frame.mesh_to_unit(mesh)?;
+    let (fitted, report) = fit_vertices_after(&unit, &cond.cloud, kept, &FitOptions::for_bins(vocab.bins(), shift));
+    let vertices = mesh.vertices()[..kept]
+        .iter()
+        .copied()
+        .chain(fitted.vertices()[kept..].iter().map(|&u| geom::to32(cond.frame.from_unit(geom::to64(u)))))
+        .collect();
+    Ok((Mesh::new(vertices, mesh.faces().to_vec())?, report))
 }
 
 #[cfg(test)]
@@ -311,10 +337,13 @@ mod tests {
             };
             let Ok(selected) = region.select(&input) else { continue };
             let k = FaceCount::new(rng.random_range(1..12)).unwrap();
-            let sampler = SamplerOptions { steps: 3, seed, ..Default::default() };
+            // Half of the edits fit the new vertices to the points: the kept ones must not move.
+            let fit = if seed % 4 < 2 { 1.5 } else { 0.0 };
+            let sampler = SamplerOptions { steps: 3, seed, fit, ..Default::default() };
             let opts = EditOptions { up: UpAxis::Y, sampler, point_seed: seed };
             let edit = m.inpaint(&input, &region, k, &opts, |_| {}).unwrap();
             check(&input, &selected, &edit);
+            assert_eq!(edit.fit.is_some(), fit > 0.0);
             edited += 1;
             let again = tokenize_in(&edit.mesh, edit.frame, Vocab::new(m.config().bins).unwrap()).tokens;
             assert_eq!(edit.tokens, again, "the result's tokens are its re-sorted tokenization");
@@ -332,7 +361,7 @@ mod tests {
             (0..input.num_faces()).map(|f| input.triangle(f).iter().all(|v| v[1] > mid)).collect();
         let (kept, above) = split(&input, &selected).unwrap();
         let scan = sample_points(&above, 2000, 1).unwrap();
-        let sampler = SamplerOptions { steps: 3, ..Default::default() };
+        let sampler = SamplerOptions { steps: 3, fit: 1.5, ..Default::default() };
         let opts = EditOptions { up: UpAxis::Y, sampler, point_seed: 0 };
         let k = FaceCount::new(above.num_faces()).unwrap();
         let edit = m.complete(&Input::Points(scan.clone()), &kept, k, &opts, |_| {}).unwrap();

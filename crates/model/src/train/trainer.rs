@@ -16,7 +16,7 @@ use tssr_mesh::tokenizer::Vocab;
 use crate::arch::Network;
 use crate::checkpoint::{self, varmap_tensors};
 use crate::config::Config;
-use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item};
+use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item, Source};
 use crate::error::{ModelError, Result};
 use crate::nn::init::seeded;
 use crate::train::batch::Batch;
@@ -53,6 +53,17 @@ impl TrainSettings {
     /// The settings a checkpoint was trained with, when its metadata holds them.
     pub fn of_checkpoint(metadata: &BTreeMap<String, String>) -> Option<TrainSettings> {
         serde_json::from_str(metadata.get(KEY_SETTINGS)?).ok()
+    }
+
+    /// The run's first `n` held-out validation items: the procedural shapes of [`validation_seed`],
+    /// augmented and sampled with the run's draws, at the run's face limit (what
+    /// [`Trainer::validation`] scores; `tssr validate` rebuilds them from a checkpoint).
+    pub fn validation_items(&self, config: &Config, n: usize) -> Result<Vec<Item>> {
+        let procedural = DataOptions { sources: vec![Source::Procedural], ..self.data.clone() };
+        let (data, _) = Dataset::new(procedural, self.seed, Vocab::new(config.bins)?, config.points)?;
+        (0..n as u64)
+            .map(|i| data.shape_item(validation_seed(i), derive(self.seed, TAG_VALIDATION, i), self.data.max_faces))
+            .collect()
     }
 }
 
@@ -132,10 +143,7 @@ impl Trainer {
         let vocab = Vocab::new(config.bins)?;
         let (data, scans) = Dataset::new(settings.data.clone(), settings.seed, vocab, config.points)?;
         let opt = AdamW::new(&varmap, settings.optim)?;
-        let limit = settings.data.max_faces;
-        let validation = (0..settings.validation_items as u64)
-            .map(|i| data.shape_item(validation_seed(i), derive(settings.seed, TAG_VALIDATION, i), limit))
-            .collect::<Result<_>>()?;
+        let validation = settings.validation_items(&config, settings.validation_items)?;
         let device = device.clone();
         let schedule = Schedule::default();
         Ok(Trainer { config, settings, varmap, net, opt, data, scans, validation, device, wall_before, schedule })
@@ -294,6 +302,23 @@ mod tests {
 
     fn micro() -> Config {
         Config { points: 64, ..Config::micro() }
+    }
+
+    /// `tssr validate` rebuilds the run's validation items from its settings alone; the swap
+    /// diagnostic gives each item the next one's cloud, and the score sees the difference.
+    #[test]
+    fn validation_items_rebuild_from_the_settings_and_the_swap_moves_clouds() {
+        let dev = Device::Cpu;
+        let t = Trainer::new(micro(), settings(), &dev).unwrap();
+        let items = t.settings.validation_items(&t.config, 2).unwrap();
+        assert_eq!(t.net.validation(&items, t.settings.seed, &dev).unwrap(), t.validation().unwrap());
+        let swapped = crate::data::with_clouds_shifted(&items);
+        assert_ne!(items[0].cloud, items[1].cloud);
+        assert_eq!((&swapped[0].tokens, &swapped[0].cloud), (&items[0].tokens, &items[1].cloud));
+        assert_eq!((&swapped[1].tokens, &swapped[1].cloud), (&items[1].tokens, &items[0].cloud));
+        let other = t.net.validation(&swapped, t.settings.seed, &dev).unwrap();
+        assert_ne!(other.mask_loss, t.validation().unwrap().mask_loss, "the clouds reach the score");
+        assert_eq!(crate::data::with_clouds_shifted(&items[..1])[0].cloud, items[0].cloud);
     }
 
     /// An interrupted run (save after 2 steps, resume, 2 more) ends with bit-identical weights and

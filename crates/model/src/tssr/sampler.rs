@@ -81,6 +81,12 @@ pub struct SamplerOptions {
     /// After decoding, keep at most two faces per edge (and no repeated face), dropping the later
     /// ones ([`tssr_mesh::topology::keep_manifold_edges`]; an addition, off = the decoded mesh).
     pub manifold: bool,
+    /// After decoding, move each vertex by at most this many bins per axis so that the faces fit
+    /// the input points nearest them, never flipping a face ([`tssr_mesh::fit`]; an addition,
+    /// 0 = off: the vertices stay on the decoder's grid). Settings stored before it existed read
+    /// as off.
+    #[serde(default)]
+    pub fit: f64,
 }
 
 impl Default for SamplerOptions {
@@ -110,11 +116,20 @@ impl Default for SamplerOptions {
             weld: 2,
             manifold_weld: true,
             manifold: false,
+            // Fitting the vertices within 3 bins, on 64 validation shapes over sampler seeds 0 / 1 / 2
+            // (stage-5 model): median F1 0.422 / 0.393 / 0.420 → 0.481 / 0.453 / 0.509, mean 0.422 /
+            // 0.402 / 0.410 → 0.498 / 0.480 / 0.499; 1.5 and 2 bins gained less on the mean, 4 no more
+            // (docs/results.md, levers).
+            fit: 3.0,
         }
     }
 }
 
 impl SamplerOptions {
+    /// The largest [`SamplerOptions::fit`], in bins: beyond a few bins the fit would reshape the
+    /// mesh rather than undo the grid's rounding and one-bin token errors.
+    pub const MAX_FIT: f64 = 4.0;
+
     /// How the sampled tokens are decoded into a mesh.
     pub fn decode_options(&self) -> DecodeOptions {
         DecodeOptions::welding(self.weld, self.manifold_weld)
@@ -535,6 +550,7 @@ mod tests {
                     weld: 1,
                     manifold_weld: false,
                     manifold: false,
+                    fit: 0.0,
                 };
                 let mut seen = Vec::new();
                 let out =

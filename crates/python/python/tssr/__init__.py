@@ -256,6 +256,7 @@ def _options(
     weld: Any,
     manifold_weld: Any,
     manifold: Any,
+    fit: Any,
     remask_invalid: Any,
     face_grammar: Any,
     early_stop: Any,
@@ -277,6 +278,7 @@ def _options(
         weld=_opt_int(weld, "weld", 0, 8),
         manifold_weld=_opt_bool(manifold_weld, "manifold_weld"),
         manifold=_opt_bool(manifold, "manifold"),
+        fit=_opt_float(fit, "fit"),
         seed=_int(seed, "seed", 0, _U64_MAX),
     )
 
@@ -308,8 +310,9 @@ class Mesh:
         vertices: ``(V, 3) float32`` positions.
         faces: ``(F, 3) uint32`` vertex indices of the triangles.
         metadata: what made the mesh; for :meth:`Model.generate`: ``faces_asked``,
-            ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``seconds``, ``seed`` and
-            ``tokens`` (``(N, 9) uint32``, the sampler's output); for :meth:`Model.inpaint` and
+            ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``vertices_fitted``
+            (``None`` with ``fit=0``), ``seconds``, ``seed`` and ``tokens`` (``(N, 9) uint32``,
+            the sampler's output); for :meth:`Model.inpaint` and
             :meth:`Model.complete`: see there.
 
     The constructor converts any array-likes of the right shape (e.g. trimesh's float64 / int64
@@ -417,6 +420,7 @@ class Model:
         weld: Optional[int] = None,
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
+        fit: Optional[float] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -445,6 +449,9 @@ class Model:
             manifold_weld: skip a merge of the weld that would give an edge a third face
                 (default True).
             manifold: keep at most two faces per edge after decoding (default False).
+            fit: after decoding, move each vertex by up to this many bins per axis (0 to 4) so that
+                the faces fit the source's points, never flipping a face; 0 keeps the vertices on
+                the model's grid (default 3; ``metadata["vertices_fitted"]`` says how many moved).
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
                 (default True each; see ``tssr generate --help``).
             top_k: the AR baseline only: sample among the k likeliest tokens (0: all).
@@ -468,7 +475,7 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.generate(_source(source), n, options, **run))
@@ -489,6 +496,7 @@ class Model:
         weld: Optional[int] = None,
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
+        fit: Optional[float] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -508,7 +516,7 @@ class Model:
                 mesh's own coordinates: every face with a vertex inside it (bounds included).
             faces: or the faces to regenerate: indices into ``mesh``'s faces (from 0; repeats count
                 once). Give exactly one of ``region`` and ``faces``.
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, remask_invalid,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, remask_invalid,
             face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
                 seed seeds the sampler and the point sampling, as ``tssr inpaint --seed``).
 
@@ -517,7 +525,8 @@ class Model:
             bit, face and corner order), then the new faces. Its :attr:`Mesh.metadata` has
             ``kept_faces``, ``new_faces`` (in the result), ``new_asked`` (K), ``collapsed`` and
             ``non_manifold_dropped`` (new faces dropped: their vertices merged; they would give an
-            edge a third face or repeat a face), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
+            edge a third face or repeat a face), ``vertices_fitted`` (new vertices moved by ``fit``;
+            the kept ones never move), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
             result's tokenization, ``(F, 9) uint32``). The same seed gives the same file as
             ``tssr inpaint --seed``.
 
@@ -533,7 +542,7 @@ class Model:
         k = _face_count(new_faces, "new_faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         # Neither or both of region and faces: the native module's TypeError.
@@ -556,6 +565,7 @@ class Model:
         weld: Optional[int] = None,
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
+        fit: Optional[float] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -573,7 +583,7 @@ class Model:
             keep: the partial mesh to keep, in the same coordinates as ``source``: a path, a
                 ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``.
             faces: K, the new faces (the model's limit, :attr:`max_faces`, counts the kept faces too).
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, remask_invalid,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, remask_invalid,
             face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
                 (``max_input_faces`` applies to both meshes).
 
@@ -592,7 +602,7 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.complete(_source(source), _mesh_source(keep, "keep"), n, options, **run))

@@ -54,6 +54,7 @@ class SamplerOptions:
         weld: Optional[int] = None,
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
+        fit: Optional[float] = None,
         seed: int = 0,
     ) -> SamplerOptions: ...
 
