@@ -193,6 +193,14 @@ def cli_generate(inp, faces, seed, extra=()):
     return out, r.stderr
 
 
+def near_points(a, b, tol):
+    assert len(a) == len(b), "%d vs %d vertices" % (len(a), len(b))
+    for p_set, q_set in ((a, b), (b, a)):
+        for p in p_set:
+            d = min(max(abs(x - y) for x, y in zip(p, q)) for q in q_set)
+            assert d <= tol, "%s: nearest vertex %.5f away (tolerance %.5f)" % (p, d, tol)
+
+
 def same_points(a, b, tol):
     assert len(a) == len(b), "%d vs %d vertices" % (len(a), len(b))
     for p, q in zip(sorted(a), sorted(b)):
@@ -255,7 +263,19 @@ def test_example_matches_cli():
     assert snapshot(barrel) == before, "the source changed"
     out, log = cli_generate(EXAMPLE, 40, 3)
     cli = [(x, -z, y) for x, y, z in read_obj_vertices(out)]  # the importer's y-up → z-up
-    same_points(world_vertices(obj), cli, tol=1e-4)
+    select_only(barrel)
+    grid = check_result(remesh(face_mode="COUNT", faces=40, seed=3, fit=0.0), barrel, asked=40)
+    assert grid["tssr"]["fit"] == 0.0
+    out_grid, _ = cli_generate(EXAMPLE, 40, 3, extra=["--fit", "0"])
+    cli_grid = [(x, -z, y) for x, y, z in read_obj_vertices(out_grid)]
+    # On the grid (fit 0) the answers are the same. The vertex fit (on by default, 3 bins) solves a
+    # least-squares problem on the input's surface samples, which need not be the CLI's (Blender
+    # hands the barrel over as its own triangles, z up): there a vertex was seen up to 1.9 bins
+    # from the CLI's, inside the 2 × 3 bins that the fit's box allows around the shared grid answer.
+    same_points(world_vertices(grid), cli_grid, tol=1e-4)
+    src = read_obj_vertices(EXAMPLE)
+    longest = max(max(v[k] for v in src) - min(v[k] for v in src) for k in range(3))
+    near_points(world_vertices(obj), cli, tol=2 * 3 * longest / 64)
     cli_faces = sum(1 for line in open(out) if line.startswith("f "))
     assert len(obj.data.polygons) == cli_faces, (len(obj.data.polygons), cli_faces)
     print(
@@ -360,7 +380,7 @@ def test_package_path_with_a_stub():
         assert via_package["tssr"]["backend"] == "package", via_package["tssr"]["backend"]
         import tssr
 
-        assert tssr.calls == [(40, 5, None)], tssr.calls
+        assert tssr.calls == [(40, 5, None, 3.0)], tssr.calls
         # A ValueError from the package is a report with its message.
         select_only(barrel)
         remesh_error("tssr: the stub refuses 7 faces", faces=7)
@@ -383,10 +403,10 @@ class Mesh:
 class Model:
     def __init__(self, checkpoint):
         self.checkpoint = checkpoint
-    def generate(self, source, faces, *, steps=None, seed=0):
+    def generate(self, source, faces, *, steps=None, seed=0, fit=3.0):
         if faces == 7:
             raise ValueError("the stub refuses 7 faces")
-        calls.append((faces, seed, steps))
+        calls.append((faces, seed, steps, fit))
         v, f = source
         assert v.dtype == np.float32 and v.shape[1] == 3 and f.dtype == np.uint32, (v.dtype, f.dtype)
         d = tempfile.mkdtemp(dir=%(tmp)r)
@@ -396,7 +416,7 @@ class Model:
                 fh.write("v %%.9g %%.9g %%.9g\\n" %% tuple(p))
             for t in (f + 1).tolist():
                 fh.write("f %%d %%d %%d\\n" %% tuple(t))
-        argv = [%(exe)r, "generate", "--input", inp, "--faces", str(faces), "--seed", str(seed), "--out", out]
+        argv = [%(exe)r, "generate", "--input", inp, "--faces", str(faces), "--seed", str(seed), "--fit", repr(fit), "--out", out]
         subprocess.run(argv, check=True, capture_output=True)
         vs, fs = [], []
         for line in open(out):

@@ -122,6 +122,15 @@ def _settings_props(options=frozenset()):
             min=0,
             soft_max=200,
         ),
+        "fit": FloatProperty(
+            options=set(options),
+            name="Fit (bins)",
+            description="After decoding, move each vertex by up to this many grid bins to fit the "
+            "source's surface, never flipping a face (0: keep the model's grid)",
+            default=3.0,
+            min=0.0,
+            max=4.0,
+        ),
         "checkpoint": StringProperty(
             options=set(options),
             name="Checkpoint",
@@ -264,6 +273,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             faces,
             seed=self.seed,
             steps=self.steps,
+            fit=self.fit,
             checkpoint=self._checkpoint,
             threads=self._threads,
             bundled_dir=BUNDLED,
@@ -288,6 +298,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             "source_triangles": job.source_triangles,
             "seed": self.seed,
             "steps": self.steps,
+            "fit": self.fit,
             "checkpoint": self._checkpoint,
         }
         obj = _new_object(context, src, vertices, faces, job.linear, job.matrix, meta)
@@ -431,6 +442,7 @@ def _draw_settings(layout, s):
         layout.prop(s, "ratio")
     layout.prop(s, "seed")
     layout.prop(s, "steps")
+    layout.prop(s, "fit")
     layout.prop(s, "checkpoint")
 
 
