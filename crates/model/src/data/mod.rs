@@ -43,7 +43,13 @@ pub const TAG_VALIDATION: u64 = 8;
 /// items come back as they are.
 pub fn with_clouds_shifted(items: &[Item]) -> Vec<Item> {
     let n = items.len();
-    (0..n).map(|i| Item { cloud: items[(i + 1) % n].cloud.clone(), ..items[i].clone() }).collect()
+    (0..n)
+        .map(|i| Item {
+            tokens: items[i].tokens.clone(),
+            cloud: items[(i + 1) % n].cloud.clone(),
+            origin: items[i].origin.clone(),
+        })
+        .collect()
 }
 
 /// Seeds of procedural *training* shapes are below this; evaluation uses seeds at or above it, so
