@@ -158,7 +158,7 @@ fn csv(rows: &[Row]) -> String {
 /// The settings line of the report (the summary `s` gives the number of meshes).
 fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
     format!(
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}, vertex fit {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}, vertex fit {}, candidates {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -171,6 +171,7 @@ fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
         o.sampler.manifold_weld,
         o.sampler.manifold,
         o.sampler.fit,
+        o.sampler.candidates,
         o.metric_points
     )
 }

@@ -3,14 +3,15 @@
 //! Both meshes are moved into the frame where the GT's bounding box is centred at 0 with longest side 2.
 //! `n` area-uniform samples are drawn on each surface; distances go to the other *surface* (exact
 //! closest points through a [`Bvh`]), so identical meshes score exactly HD = CD = 0, NC = F1 = 1.
+//! [`chamfer_to_points`] measures a surface against a point cloud (an input rather than a GT).
 
 use rayon::prelude::*;
 
 use crate::bvh::Bvh;
-use crate::error::Result;
+use crate::error::{MeshError, Result};
 use crate::geom::{self, V3};
 use crate::mesh::Mesh;
-use crate::pointcloud::{rng, SurfaceSampler};
+use crate::pointcloud::{rng, PointCloud, SurfaceSampler};
 use crate::tokenizer::Normalization;
 
 /// Settings of the metric protocol.
@@ -76,6 +77,40 @@ pub fn compute(pred: &Mesh, gt: &Mesh, opts: &MetricOptions) -> Result<Metrics> 
     let (bvh_pred, bvh_gt) = rayon::join(|| Bvh::new(&pred), || Bvh::new(&gt));
     let (pg, gp) = rayon::join(|| directed(&sp, &pred, &gt, &bvh_gt), || directed(&sg, &gt, &pred, &bvh_pred));
     Ok(from_distances(&pg, &gp, opts.tau))
+}
+
+/// How far the surface of `mesh` is from the points of `cloud` (same frame, no normalisation): the
+/// Chamfer-L1 of the protocol above with the points standing for the other surface. The mean
+/// distance from each point to the surface (exact closest points through a [`Bvh`]) plus the mean
+/// distance from `samples` area-uniform samples of the surface (drawn from `seed`) to their
+/// nearest point. Errors when the mesh has no area or the cloud is empty.
+///
+/// Used to choose among sampled candidates the one that fits its input best (tssr-model's
+/// `SamplerOptions::candidates`): it needs only the input, never a ground truth.
+pub fn chamfer_to_points(mesh: &Mesh, cloud: &PointCloud, samples: usize, seed: u64) -> Result<f64> {
+    if cloud.is_empty() {
+        return Err(MeshError::Empty);
+    }
+    let surface = SurfaceSampler::new(mesh)?.sample(samples.max(1), &mut rng(seed, 12));
+    let bvh = Bvh::new(mesh);
+    let points: Vec<V3> = cloud.points().iter().map(|&p| geom::to64(p)).collect();
+    let to_surface = points.par_iter().map(|&p| bvh.closest(p).expect("the mesh is not empty").distance).sum::<f64>();
+    // Brute force: a few thousand points each way, microseconds per sample against the sampler's
+    // seconds per candidate.
+    let to_points = surface
+        .par_iter()
+        .map(|&(s, _)| {
+            points
+                .iter()
+                .map(|&p| {
+                    let d = geom::sub(s, p);
+                    geom::dot(d, d)
+                })
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        })
+        .sum::<f64>();
+    Ok(to_surface / points.len() as f64 + to_points / surface.len() as f64)
 }
 
 fn from_distances(pg: &Directed, gp: &Directed, tau: f64) -> Metrics {
@@ -162,5 +197,22 @@ mod tests {
     fn empty_prediction_is_an_error() {
         let gt = cuboid([0.; 3], [1.; 3]);
         assert!(compute(&Mesh::empty(), &gt, &MetricOptions::default()).is_err());
+    }
+
+    #[test]
+    fn chamfer_to_points_is_zero_on_the_surface_and_the_offset_off_it() {
+        let m = cuboid([0.; 3], [1.; 3]);
+        let on = crate::pointcloud::sample_points(&m, 3000, 1).unwrap();
+        let d = chamfer_to_points(&m, &on, 3000, 2).unwrap();
+        // Only the nearest-point direction is above 0: samples fall between the cloud's points.
+        assert!(d > 0.0 && d < 0.03, "{d}");
+        let lifted = PointCloud::new(on.points().iter().map(|p| [p[0], p[1], p[2] + 0.25]).collect(), None).unwrap();
+        let off = chamfer_to_points(&m, &lifted, 3000, 2).unwrap();
+        assert!(off > d + 0.1, "{off} vs {d}");
+        // A closer candidate scores lower: the ranking the candidates rely on.
+        let half = cuboid([0.; 3], [1., 1., 0.5]);
+        assert!(chamfer_to_points(&half, &on, 3000, 2).unwrap() > d);
+        assert!(chamfer_to_points(&Mesh::empty(), &on, 10, 0).is_err());
+        assert!(chamfer_to_points(&m, &PointCloud::default(), 10, 0).is_err());
     }
 }

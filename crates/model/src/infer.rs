@@ -22,6 +22,7 @@ use tssr_mesh::topology::keep_manifold_edges;
 use tssr_mesh::{geom, Mesh, PointCloud};
 
 use crate::arch::Network;
+use crate::candidates::{best_of, Choice};
 use crate::checkpoint;
 use crate::config::{Config, RopeSemantics};
 use crate::error::{ModelError, Result};
@@ -124,6 +125,8 @@ pub struct Generation {
     pub non_manifold_dropped: usize,
     /// What fitting the vertices to the input points did (with [`SamplerOptions::fit`]).
     pub fit: Option<FitReport>,
+    /// Which candidate was kept and how close each came (with [`SamplerOptions::candidates`] > 1).
+    pub choice: Option<Choice>,
     /// The same mesh in the input's frame.
     pub mesh: Mesh,
 }
@@ -197,9 +200,17 @@ impl Model {
         self.config().check_faces(faces.get())
     }
 
+    /// How many [`StepReport`]s [`Model::generate`] and the edits give for `opts` (at most): the
+    /// network's per run ([`Network::step_reports`]) times the candidates.
+    pub fn step_reports(&self, opts: &SamplerOptions) -> usize {
+        self.net.step_reports(opts) * opts.candidates.max(1)
+    }
+
     /// Algorithm 2 for `faces` faces on `cond` (the AR baseline: decoding until [EOS] or `faces`
     /// faces, with `opts`' temperature and seed), decoded with vertices welded within `opts.weld`
-    /// bins, then (with `opts.manifold`, `opts.fit`) filtered and fitted to `cond`'s points.
+    /// bins, then (with `opts.manifold`, `opts.fit`) filtered and fitted to `cond`'s points; with
+    /// `opts.candidates` > 1, the run of that many whose mesh is closest to `cond`'s points (the
+    /// [`Choice`] says which).
     pub fn generate(
         &self,
         cond: &Condition,
@@ -208,6 +219,21 @@ impl Model {
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
         self.check_faces(faces)?;
+        opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
+        let each = self.net.step_reports(opts);
+        let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| self.generate_once(cond, faces, o, hook);
+        let (generation, choice) = best_of(opts, each, &cond.cloud, on_step, once, |g: &Generation| &g.unit)?;
+        Ok(Generation { choice, ..generation })
+    }
+
+    /// One run of [`Model::generate`] with `opts`' own seed.
+    fn generate_once(
+        &self,
+        cond: &Condition,
+        faces: FaceCount,
+        opts: &SamplerOptions,
+        on_step: impl FnMut(&StepReport<'_>),
+    ) -> Result<Generation> {
         let tokens = self.net.sample_tokens(&cond.cloud, faces, opts, on_step)?;
         let decoded = self.decode(tokens.as_slice(), opts.decode_options());
         let (unit, non_manifold_dropped) = match opts.manifold {
@@ -223,7 +249,7 @@ impl Model {
             false => (unit, None),
         };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, mesh })
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, choice: None, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
@@ -286,6 +312,35 @@ mod tests {
         }
         let report = fitted.fit.expect("a fit report");
         assert!(report.largest_move <= 1.5 * bin * 3f64.sqrt() + 1e-6, "{report:?}");
+    }
+
+    #[test]
+    fn candidates_keep_the_run_closest_to_the_input() {
+        let m = model();
+        let shape = tssr_mesh::shapes::procedural(6, &Default::default()).mesh;
+        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
+        let faces = FaceCount::new(10).unwrap();
+        let one = SamplerOptions { steps: 2, seed: 5, ..Default::default() };
+        let four = SamplerOptions { candidates: 4, ..one };
+        let mut reports = 0;
+        let best = m.generate(&cond, faces, &four, |_| reports += 1).unwrap();
+        assert!(reports <= m.step_reports(&four) && m.step_reports(&four) == 4 * m.step_reports(&one));
+        let choice = best.choice.clone().expect("a choice");
+        assert_eq!(choice.distances.len(), 4);
+        let runs: Vec<Generation> = (0..4)
+            .map(|k| {
+                let o = SamplerOptions { seed: crate::candidates::candidate_seed(5, k), ..one };
+                m.generate(&cond, faces, &o, |_| {}).unwrap()
+            })
+            .collect();
+        // The kept run is candidate `kept` exactly, and no candidate is closer.
+        assert_eq!(best.tokens, runs[choice.kept].tokens);
+        assert_eq!(best.mesh, runs[choice.kept].mesh);
+        assert!(choice.distances.iter().all(|&d| d >= choice.distances[choice.kept]));
+        // Candidate 0 is the one-run answer.
+        assert_eq!(runs[0].tokens, m.generate(&cond, faces, &one, |_| {}).unwrap().tokens);
+        let e = m.generate(&cond, faces, &SamplerOptions { candidates: 0, ..one }, |_| {}).unwrap_err();
+        assert!(e.to_string().contains("candidates must be in 1..=64, got 0"), "{e}");
     }
 
     #[test]

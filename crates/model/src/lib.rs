@@ -19,6 +19,7 @@
 pub mod ar;
 mod arch;
 pub mod builtin;
+mod candidates;
 mod checkpoint;
 mod config;
 pub mod data;
@@ -36,6 +37,7 @@ pub mod train;
 pub mod tssr;
 
 pub use arch::{matched_config, Network};
+pub use candidates::{candidate_seed, Choice};
 pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
 pub use config::{Arch, Config, ContextKind, RopeDispatch, RopeKind, RopeSemantics, Windows, Wiring};
 pub use device::{open as open_device, DeviceChoice, Opened};
@@ -52,6 +54,6 @@ pub use train::optim::{AdamWConfig, Cooldown};
 pub use train::run_dir::{LogLine, RunDir};
 pub use train::schedule::{Schedule, ScheduleChange};
 pub use train::trainer::{TrainSettings, Trainer};
-pub use tssr::sampler::{Method, SamplerOptions, StepReport};
+pub use tssr::sampler::{InvalidOption, Method, SamplerOptions, StepReport};
 pub use tssr::TrainOptions;
 pub use tssr_kernels as kernels;

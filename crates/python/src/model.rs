@@ -140,7 +140,7 @@ impl Model {
         let opts = &options.0;
         self.model.check_faces(count).map_err(|e| model_error(e, Some("faces")))?;
         let source = Source::new(source)?;
-        let ran = sampler::run(py, "generate", progress, self.model.network().step_reports(opts), |hook| {
+        let ran = sampler::run(py, "generate", progress, self.model.step_reports(opts), |hook| {
             let name = source.name();
             let input = source.input(max_input_faces)?;
             let cond = Condition::for_model(&input, up, self.model.config(), opts.seed)
@@ -161,6 +161,7 @@ impl Model {
         info.set_item("steps", ran.steps)?;
         info.set_item("non_manifold_dropped", generation.non_manifold_dropped)?;
         info.set_item("vertices_fitted", generation.fit.map(|f| f.vertices_moved))?;
+        set_choice(&info, generation.choice.as_ref())?;
         info.set_item("seconds", ran.seconds)?;
         info.set_item("seed", opts.seed)?;
         Ok((mesh_arrays(py, generation.mesh), tokens_array(py, &generation.tokens), info))
@@ -200,7 +201,7 @@ impl Model {
             }
         };
         let source = Source::new(source)?;
-        let ran = sampler::run(py, "inpaint", progress, self.model.network().step_reports(opts), |hook| {
+        let ran = sampler::run(py, "inpaint", progress, self.model.step_reports(opts), |hook| {
             let name = source.name();
             let mesh = source.mesh(max_input_faces)?;
             self.model
@@ -231,7 +232,7 @@ impl Model {
         let opts = &options.0;
         self.model.check_faces(count).map_err(|e| model_error(e, Some("faces")))?;
         let (source, keep) = (Source::new(source)?, Source::new(keep)?);
-        let ran = sampler::run(py, "complete", progress, self.model.network().step_reports(opts), |hook| {
+        let ran = sampler::run(py, "complete", progress, self.model.step_reports(opts), |hook| {
             // The CLI's `INPUT with KEEP: …`, of the files there are.
             let names: Vec<String> = [source.name(), keep.name()].into_iter().flatten().collect();
             let context = (!names.is_empty()).then(|| names.join(" with "));
@@ -276,6 +277,7 @@ fn edit_result(py: Python<'_>, ran: Ran<Edit>, seed: u64) -> PyResult<Generated<
     info.set_item("collapsed", edit.collapsed)?;
     info.set_item("non_manifold_dropped", edit.non_manifold_dropped)?;
     info.set_item("vertices_fitted", edit.fit.map(|f| f.vertices_moved))?;
+    set_choice(&info, edit.choice.as_ref())?;
     info.set_item("steps", ran.steps)?;
     info.set_item("seconds", ran.seconds)?;
     info.set_item("seed", seed)?;
@@ -285,4 +287,11 @@ fn edit_result(py: Python<'_>, ran: Ran<Edit>, seed: u64) -> PyResult<Generated<
 /// Tokens as an `(N, 9)` array.
 fn tokens_array<'py>(py: Python<'py>, tokens: &TokenSeq) -> Bound<'py, numpy::PyArray2<u32>> {
     array(py, tokens.faces().copied().collect::<Vec<[u32; 9]>>())
+}
+
+/// `candidate` (the kept one, from 0) and `candidate_distances` (each one's Chamfer distance to the
+/// input points, unit frame; inf for one that decoded to nothing): None without candidates.
+fn set_choice(info: &Bound<'_, PyDict>, choice: Option<&tssr_model::Choice>) -> PyResult<()> {
+    info.set_item("candidate", choice.map(|c| c.kept))?;
+    info.set_item("candidate_distances", choice.map(|c| c.distances.clone()))
 }

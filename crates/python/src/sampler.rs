@@ -19,12 +19,6 @@ use crate::errors::{bug, invalid};
 /// T of the released sampler when `steps` is not given (the CLI's, the release's).
 const RELEASED_STEPS: usize = 200;
 
-/// The most steps a run may take (the CLI's `--steps` range).
-const MAX_STEPS: usize = 10_000;
-
-/// The most welding distance in bins (the CLI's `--weld` range).
-const MAX_WELD: u32 = 8;
-
 /// Sampler options: the CLI's sampler flags (crates/cli/src/args/sampler.rs) and `--seed`, None for
 /// each default, with the CLI's checks and messages (named as parameters, not flags).
 #[pyclass(module = "tssr._tssr", name = "SamplerOptions", frozen)]
@@ -35,7 +29,8 @@ impl Options {
     #[new]
     #[pyo3(signature = (
         *, steps=None, sigma=None, temperature=None, method=String::from("hybrid"), remask_invalid=None,
-        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, fit=None, seed=0
+        face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, fit=None,
+        candidates=None, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -51,6 +46,7 @@ impl Options {
         manifold_weld: Option<bool>,
         manifold: Option<bool>,
         fit: Option<f64>,
+        candidates: Option<usize>,
         seed: u64,
     ) -> PyResult<Self> {
         let d = tssr_model::SamplerOptions::default();
@@ -64,34 +60,11 @@ impl Options {
                 )))
             }
         };
-        let steps = steps.unwrap_or(default_steps);
-        if !(1..=MAX_STEPS).contains(&steps) {
-            return Err(invalid(format!("steps: {steps} is not in 1..={MAX_STEPS}")));
-        }
-        let sigma = sigma.unwrap_or(d.sigma);
-        if !sigma.is_finite() {
-            return Err(invalid(format!("sigma must be a finite number, got {sigma}")));
-        }
-        let temperature = temperature.unwrap_or(d.temperature);
-        if !(temperature.is_finite() && temperature >= 0.0) {
-            return Err(invalid(format!("temperature must be a finite number ≥ 0, got {temperature}")));
-        }
-        let fit = fit.unwrap_or(d.fit);
-        if !(fit.is_finite() && (0.0..=tssr_model::SamplerOptions::MAX_FIT).contains(&fit)) {
-            return Err(invalid(format!(
-                "fit must be a number of bins in 0..={}, got {fit}",
-                tssr_model::SamplerOptions::MAX_FIT
-            )));
-        }
-        let weld = weld.unwrap_or(d.weld);
-        if weld > MAX_WELD {
-            return Err(invalid(format!("weld: {weld} is not in 0..={MAX_WELD}")));
-        }
-        Ok(Options(tssr_model::SamplerOptions {
+        let opts = tssr_model::SamplerOptions {
             method,
-            steps,
-            sigma,
-            temperature,
+            steps: steps.unwrap_or(default_steps),
+            sigma: sigma.unwrap_or(d.sigma),
+            temperature: temperature.unwrap_or(d.temperature),
             remask_invalid: remask_invalid.unwrap_or(d.remask_invalid),
             face_grammar: face_grammar.unwrap_or(d.face_grammar),
             // Not a parameter yet: the CLI's default (on since the last-step commit; weights/README.md).
@@ -99,11 +72,15 @@ impl Options {
             early_stop: early_stop.unwrap_or(d.early_stop),
             top_k,
             seed,
-            weld,
+            weld: weld.unwrap_or(d.weld),
             manifold_weld: manifold_weld.unwrap_or(d.manifold_weld),
             manifold: manifold.unwrap_or(d.manifold),
-            fit,
-        }))
+            fit: fit.unwrap_or(d.fit),
+            candidates: candidates.unwrap_or(d.candidates),
+        };
+        // The CLI's ranges and messages, named as parameters.
+        opts.check().map_err(|e| invalid(e.to_string()))?;
+        Ok(Options(opts))
     }
 }
 

@@ -164,6 +164,7 @@ def test_bad_options_are_value_errors_with_the_cli_message(model, cli_error, tmp
         ({"steps": 0}, ValueError, r"steps: 0 is not in 1..=10000"),
         ({"steps": 10_001}, ValueError, r"steps: 10001 is not in 1..=10000"),
         ({"weld": 9}, ValueError, r"weld: 9 is not in 0..=8"),
+        ({"candidates": 0}, ValueError, r"candidates: 0 is not in 1..=64"),
         ({"seed": -1}, ValueError, "seed: -1 is not in"),
         ({"top_k": -2}, ValueError, "top_k: -2"),
         ({"method": "fast"}, ValueError, 'method must be "hybrid", "mask-only" or "released", got "fast"'),

@@ -92,6 +92,7 @@ def test_sampler_options_are_the_cli_flags(model, run_cli, tmp_path, cabinet):
         (dict(weld=3, manifold_weld=False), ["--weld", 3, "--manifold-weld", "false"]),
         (dict(fit=2.5), ["--fit", 2.5]),
         (dict(fit=0), ["--fit", 0]),
+        (dict(candidates=3, steps=3), ["--candidates", 3, "--steps", 3]),
     ]
     for k, (kwargs, flags) in enumerate(cases):
         want = cli_generate(run_cli, tmp_path, cabinet, 20, 11 + k, *flags)
@@ -116,6 +117,19 @@ def test_the_result_is_numpy_arrays_with_metadata(model, barrel):
     assert (np.abs(mesh.vertices - centre) <= half).all()
     assert (np.abs(mesh.vertices - centre) > half / 2).any()  # and not shrunk to a point
     assert repr(mesh).startswith("<tssr.Mesh: ")
+
+
+def test_candidates_keep_the_closest_and_say_so(model, barrel):
+    calls = []
+    mesh = model.generate(barrel, 20, seed=3, steps=3, early_stop=False, candidates=3, progress=lambda s, n: calls.append((s, n)))
+    md = mesh.metadata
+    d = md["candidate_distances"]
+    assert len(d) == 3 and md["candidate"] in (0, 1, 2) and d[md["candidate"]] == min(d)
+    assert calls == [(k, 9) for k in range(1, 10)]
+    one = model.generate(barrel, 20, seed=3, steps=3, early_stop=False)
+    assert one.metadata["candidate"] is None and one.metadata["candidate_distances"] is None
+    if md["candidate"] == 0:
+        assert np.array_equal(one.metadata["tokens"], md["tokens"]), "candidate 0 is the one-run answer"
 
 
 def test_the_model_describes_itself(model):

@@ -273,6 +273,12 @@ def test_example_matches_cli():
     # hands the barrel over as its own triangles, z up): there a vertex was seen up to 1.9 bins
     # from the CLI's, inside the 2 × 3 bins that the fit's box allows around the shared grid answer.
     same_points(world_vertices(grid), cli_grid, tol=1e-4)
+    # With candidates the choice is made against the input's surface samples, Blender's own here,
+    # so it may pick another candidate than the CLI's (their distances can differ by 1 %): the
+    # setting is checked to reach tssr (test_candidates_reach_the_binary), not the answer.
+    select_only(barrel)
+    best = check_result(remesh(face_mode="COUNT", faces=40, seed=3, candidates=2), barrel, asked=40)
+    assert best["tssr"]["candidates"] == 2
     src = read_obj_vertices(EXAMPLE)
     longest = max(max(v[k] for v in src) - min(v[k] for v in src) for k in range(3))
     near_points(world_vertices(obj), cli, tol=2 * 3 * longest / 64)
@@ -451,6 +457,25 @@ def test_progress_from_stderr():
     )
 
 
+def test_candidates_reach_the_binary():
+    """The Candidates setting becomes --candidates: tssr runs K × T steps and says which it kept."""
+    backend = sys.modules[MODULE + ".backend"]
+    coords = [0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1]
+    tris = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
+    job = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=3)
+    assert job.argv[job.argv.index("--candidates") + 1] == "3", job.argv
+    job.wait()
+    vertices, faces = job.result()
+    assert faces and vertices
+    assert "kept candidate" in job.output() and "of 3" in job.output(), job.output()
+    if os.name == "posix":
+        assert job.total == 6, (job.total, job.output())
+    one = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2)
+    assert "--candidates" not in one.argv, one.argv
+    one.wait()
+    assert "kept candidate" not in one.output(), one.output()
+
+
 def test_error_nothing_selected():
     clear_scene()
     bpy.ops.object.camera_add()
@@ -560,6 +585,7 @@ TESTS = [
     test_one_failure_among_several,
     test_package_path_with_a_stub,
     test_progress_from_stderr,
+    test_candidates_reach_the_binary,
     test_error_nothing_selected,
     test_error_bad_checkpoint,
     test_error_too_many_faces,

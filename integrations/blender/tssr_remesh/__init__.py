@@ -131,6 +131,16 @@ def _settings_props(options=frozenset()):
             min=0.0,
             max=4.0,
         ),
+        "candidates": IntProperty(
+            options=set(options),
+            name="Candidates",
+            description="Generate this many meshes and keep the one closest to the source's surface "
+            "(each costs a run; 1: one run)",
+            default=1,
+            min=1,
+            max=64,
+            soft_max=8,
+        ),
         "checkpoint": StringProperty(
             options=set(options),
             name="Checkpoint",
@@ -274,6 +284,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             seed=self.seed,
             steps=self.steps,
             fit=self.fit,
+            candidates=self.candidates,
             checkpoint=self._checkpoint,
             threads=self._threads,
             bundled_dir=BUNDLED,
@@ -299,6 +310,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             "seed": self.seed,
             "steps": self.steps,
             "fit": self.fit,
+            "candidates": self.candidates,
             "checkpoint": self._checkpoint,
         }
         obj = _new_object(context, src, vertices, faces, job.linear, job.matrix, meta)
@@ -443,6 +455,7 @@ def _draw_settings(layout, s):
     layout.prop(s, "seed")
     layout.prop(s, "steps")
     layout.prop(s, "fit")
+    layout.prop(s, "candidates")
     layout.prop(s, "checkpoint")
 
 

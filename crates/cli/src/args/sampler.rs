@@ -21,7 +21,7 @@ const RELEASED_STEPS: usize = 200;
 #[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SamplerArgs {
     /// T: denoising steps [default: 5; 200 with --method released].
-    #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=10_000), |v| v as usize))]
+    #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_STEPS as u64), |v| v as usize))]
     pub steps: Option<usize>,
     /// σ: re-mask the refiner's tokens whose φ confidence is below this.
     #[arg(long, default_value_t = SamplerOptions::default().sigma, allow_negative_numbers = true)]
@@ -56,7 +56,7 @@ pub struct SamplerArgs {
     #[arg(long, default_value_t = SamplerOptions::default().manifold, action = clap::ArgAction::Set)]
     pub manifold: bool,
     /// Weld vertices within this many bins after decoding (0: exact detokenizer).
-    #[arg(long, default_value_t = SamplerOptions::default().weld, value_parser = clap::value_parser!(u32).range(0..=8))]
+    #[arg(long, default_value_t = SamplerOptions::default().weld, value_parser = clap::value_parser!(u32).range(0..=SamplerOptions::MAX_WELD as i64))]
     pub weld: u32,
     /// Welding skips a merge that would give an edge a third face: true or false.
     #[arg(long, default_value_t = SamplerOptions::default().manifold_weld, action = clap::ArgAction::Set)]
@@ -65,28 +65,20 @@ pub struct SamplerArgs {
     /// (never flipping a face; 0: off, the vertices stay on the grid).
     #[arg(long, value_name = "BINS", default_value_t = SamplerOptions::default().fit, allow_negative_numbers = true)]
     pub fit: f64,
+    /// Sample this many meshes (seeds drawn from --seed) and keep the one closest to the input
+    /// points (Chamfer distance); costs as many sampler runs.
+    #[arg(long, value_name = "K", default_value_t = SamplerOptions::default().candidates, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
+    pub candidates: usize,
 }
 
 impl SamplerArgs {
     pub fn options(&self, seed: u64) -> Result<SamplerOptions> {
-        anyhow::ensure!(self.sigma.is_finite(), "--sigma must be a finite number, got {}", self.sigma);
-        anyhow::ensure!(
-            self.temperature.is_finite() && self.temperature >= 0.0,
-            "--temperature must be a finite number ≥ 0, got {}",
-            self.temperature
-        );
-        anyhow::ensure!(
-            self.fit.is_finite() && (0.0..=SamplerOptions::MAX_FIT).contains(&self.fit),
-            "--fit must be a number of bins in 0..={}, got {}",
-            SamplerOptions::MAX_FIT,
-            self.fit
-        );
         let (method, steps) = match self.method {
             MethodArg::Hybrid => (Method::Hybrid, SamplerOptions::default().steps),
             MethodArg::MaskOnly => (Method::MaskOnly, SamplerOptions::default().steps),
             MethodArg::Released => (Method::Released, RELEASED_STEPS),
         };
-        Ok(SamplerOptions {
+        let opts = SamplerOptions {
             method,
             steps: self.steps.unwrap_or(steps),
             sigma: self.sigma,
@@ -101,6 +93,10 @@ impl SamplerArgs {
             manifold_weld: self.manifold_weld,
             manifold: self.manifold,
             fit: self.fit,
-        })
+            candidates: self.candidates,
+        };
+        // The ranges clap cannot check (σ, τ and the fit are floats), with the flag's name.
+        opts.check().map_err(|e| anyhow::anyhow!("--{} {}", e.name.replace('_', "-"), e.problem))?;
+        Ok(opts)
     }
 }

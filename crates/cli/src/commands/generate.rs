@@ -156,7 +156,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{} \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{}{} \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
@@ -177,6 +177,7 @@ pub fn run(a: Args) -> Result<()> {
             ),
             None => String::new(),
         },
+        super::choice_note(generation.choice.as_ref()),
         out.num_vertices(),
         topo.non_manifold_edges,
         topo.boundary_edges,

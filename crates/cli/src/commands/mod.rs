@@ -41,7 +41,7 @@ pub fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
 
 /// The sampler's progress bar for a run of `model` with `opts` (one tick per step report).
 pub fn step_bar(model: &tssr_model::Model, opts: &tssr_model::SamplerOptions) -> indicatif::ProgressBar {
-    let len = model.network().step_reports(opts) as u64;
+    let len = model.step_reports(opts) as u64;
     progress_bar(len, "{bar:30} step {pos}/{len}  {msg}  [{elapsed_precise}]")
 }
 
@@ -49,6 +49,25 @@ pub fn step_bar(model: &tssr_model::Model, opts: &tssr_model::SamplerOptions) ->
 pub fn advance(bar: &indicatif::ProgressBar, r: &tssr_model::StepReport<'_>) {
     bar.set_position(r.step as u64 + 1);
     bar.set_message(format!("{} re-masked", r.masked));
+}
+
+/// The log's words on which candidate was kept ("" without candidates), e.g. "; kept candidate 3 of
+/// 4 (Chamfer distance to the input 0.0211; the others 0.0234–0.0310)".
+pub fn choice_note(choice: Option<&tssr_model::Choice>) -> String {
+    let Some(c) = choice else { return String::new() };
+    let others: Vec<f64> = c.distances.iter().enumerate().filter(|&(k, _)| k != c.kept).map(|(_, &d)| d).collect();
+    let (lo, hi) = others.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| (lo.min(d), hi.max(d)));
+    let range = match lo == hi {
+        true => format!("{lo:.4}"),
+        false => format!("{lo:.4}–{hi:.4}"),
+    };
+    format!(
+        "; kept candidate {} of {} (Chamfer distance to the input {:.4}; the other{} {range})",
+        c.kept + 1,
+        c.distances.len(),
+        c.distances[c.kept],
+        if others.len() == 1 { "" } else { "s" }
+    )
 }
 
 /// Create `dir` (and parents) with a clear error.

@@ -18,6 +18,7 @@ use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize_in, Convention, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
 
+use crate::candidates::{best_of, Choice};
 use crate::error::{ModelError, Result};
 use crate::infer::{Condition, Model};
 use crate::tssr::canvas::{Canvas, FaceTokens};
@@ -48,6 +49,9 @@ pub struct Edit {
     /// What fitting the new vertices to the input points did (with [`SamplerOptions::fit`]; the
     /// kept vertices never move).
     pub fit: Option<FitReport>,
+    /// Which candidate was kept (with [`SamplerOptions::candidates`] > 1): the one whose whole mesh,
+    /// kept faces and new, is closest to the input points.
+    pub choice: Option<Choice>,
 }
 
 /// How an edit reads its input and samples.
@@ -213,8 +217,27 @@ impl Model {
     }
 
     /// The shared part of an edit: the canvas of `kept` and `new_faces` slots keyed by `cells`, the
-    /// sampler, the assembly.
+    /// sampler, the assembly; with `opts.candidates` > 1, the best of that many.
     fn edit(
+        &self,
+        cond: &Condition,
+        kept: &Mesh,
+        cells: &[[u32; 3]],
+        new_faces: FaceCount,
+        opts: &SamplerOptions,
+        on_step: impl FnMut(&StepReport<'_>),
+    ) -> Result<Edit> {
+        opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
+        let each = self.network().step_reports(opts);
+        let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| {
+            self.edit_once(cond, kept, cells, new_faces, o, hook)
+        };
+        let (edit, choice) = best_of(opts, each, &cond.cloud, on_step, once, |e: &Edit| &e.unit)?;
+        Ok(Edit { choice, ..edit })
+    }
+
+    /// One run of [`Model::edit`] with `opts`' own seed.
+    fn edit_once(
         &self,
         cond: &Condition,
         kept: &Mesh,
@@ -254,6 +277,7 @@ impl Model {
             collapsed: a.collapsed,
             non_manifold_dropped: a.non_manifold_dropped,
             fit,
+            choice: None,
         })
     }
 }

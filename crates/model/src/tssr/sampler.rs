@@ -87,6 +87,27 @@ pub struct SamplerOptions {
     /// as off.
     #[serde(default)]
     pub fit: f64,
+    /// Sample this many meshes (the first with `seed`, the others with seeds drawn from it) and keep
+    /// the one whose surface is closest to the input points (Chamfer distance,
+    /// [`tssr_mesh::metrics::chamfer_to_points`], after decoding and fitting): an addition, 1 = one
+    /// run. Costs as many sampler runs. Settings stored before it existed read as 1.
+    #[serde(default = "one")]
+    pub candidates: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// A sampler setting out of its range: `name` is the [`SamplerOptions`] field (the CLI's flag with
+/// `-` for `_`), `problem` what is wrong with its value.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{name} {problem}")]
+pub struct InvalidOption {
+    /// The field.
+    pub name: &'static str,
+    /// What is wrong, e.g. "must be a finite number ≥ 0, got -1".
+    pub problem: String,
 }
 
 impl Default for SamplerOptions {
@@ -121,6 +142,7 @@ impl Default for SamplerOptions {
             // 0.402 / 0.410 → 0.498 / 0.480 / 0.499; 1.5 and 2 bins gained less on the mean, 4 no more
             // (docs/results.md, levers).
             fit: 3.0,
+            candidates: 1,
         }
     }
 }
@@ -129,6 +151,36 @@ impl SamplerOptions {
     /// The largest [`SamplerOptions::fit`], in bins: beyond a few bins the fit would reshape the
     /// mesh rather than undo the grid's rounding and one-bin token errors.
     pub const MAX_FIT: f64 = 4.0;
+    /// The most steps a run may take.
+    pub const MAX_STEPS: usize = 10_000;
+    /// The largest welding distance, in bins.
+    pub const MAX_WELD: u32 = 8;
+    /// The most candidates a run may sample.
+    pub const MAX_CANDIDATES: usize = 64;
+
+    /// Check every setting's range (the front ends' shared rules; the sampler refuses what fails).
+    pub fn check(&self) -> std::result::Result<(), InvalidOption> {
+        let fail = |name, problem: String| Err(InvalidOption { name, problem });
+        if !(1..=Self::MAX_STEPS).contains(&self.steps) {
+            return fail("steps", format!("must be in 1..={}, got {}", Self::MAX_STEPS, self.steps));
+        }
+        if !self.sigma.is_finite() {
+            return fail("sigma", format!("must be a finite number, got {}", self.sigma));
+        }
+        if !(self.temperature.is_finite() && self.temperature >= 0.0) {
+            return fail("temperature", format!("must be a finite number ≥ 0, got {}", self.temperature));
+        }
+        if self.weld > Self::MAX_WELD {
+            return fail("weld", format!("must be in 0..={}, got {}", Self::MAX_WELD, self.weld));
+        }
+        if !(self.fit.is_finite() && (0.0..=Self::MAX_FIT).contains(&self.fit)) {
+            return fail("fit", format!("must be a number of bins in 0..={}, got {}", Self::MAX_FIT, self.fit));
+        }
+        if !(1..=Self::MAX_CANDIDATES).contains(&self.candidates) {
+            return fail("candidates", format!("must be in 1..={}, got {}", Self::MAX_CANDIDATES, self.candidates));
+        }
+        Ok(())
+    }
 
     /// How the sampled tokens are decoded into a mesh.
     pub fn decode_options(&self) -> DecodeOptions {
@@ -369,12 +421,7 @@ pub fn sample_canvas(
     let cfg = net.config();
     let faces = canvas.faces();
     cfg.check_faces(faces.get())?;
-    if opts.steps == 0 {
-        return Err(ModelError::Input("the sampler needs at least 1 step".into()));
-    }
-    if !(opts.sigma.is_finite() && opts.temperature.is_finite() && opts.temperature >= 0.0) {
-        return Err(ModelError::Input(format!("bad sampler settings: σ {} τ {}", opts.sigma, opts.temperature)));
-    }
+    opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
     let device = net.device().clone();
     let vocab = Vocab::new(cfg.bins)?;
     let v = cfg.bins as usize;
@@ -551,6 +598,7 @@ mod tests {
                     manifold_weld: false,
                     manifold: false,
                     fit: 0.0,
+                    candidates: 1,
                 };
                 let mut seen = Vec::new();
                 let out =
@@ -765,7 +813,19 @@ mod tests {
             .err()
             .unwrap()
             .to_string();
-        assert!(e.contains("1 step"), "{e}");
+        assert!(e.contains("sampler: steps must be in 1..=10000, got 0"), "{e}");
+        for (bad, why) in [
+            (SamplerOptions { temperature: -0.5, ..opts }, "temperature must be a finite number ≥ 0, got -0.5"),
+            (SamplerOptions { sigma: f64::NAN, ..opts }, "sigma must be a finite number, got NaN"),
+            (SamplerOptions { fit: 4.5, ..opts }, "fit must be a number of bins in 0..=4, got 4.5"),
+            (SamplerOptions { weld: 9, ..opts }, "weld must be in 0..=8, got 9"),
+            (SamplerOptions { candidates: 65, ..opts }, "candidates must be in 1..=64, got 65"),
+        ] {
+            assert_eq!(bad.check().unwrap_err().to_string(), why);
+            let e = sample_tokens(&net, &cloud, FaceCount::new(2).unwrap(), &bad, |_| {}).err().unwrap().to_string();
+            assert!(e.contains(why), "{e}");
+        }
+        assert_eq!(opts.check(), Ok(()));
         let few = PointCloud::new(cloud.points()[..3].to_vec(), Some(cloud.normals()[..3].to_vec())).unwrap();
         let e = sample_tokens(&net, &few, FaceCount::new(2).unwrap(), &opts, |_| {}).err().unwrap().to_string();
         assert!(e.contains("points"), "{e}");

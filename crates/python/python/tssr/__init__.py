@@ -257,6 +257,7 @@ def _options(
     manifold_weld: Any,
     manifold: Any,
     fit: Any,
+    candidates: Any,
     remask_invalid: Any,
     face_grammar: Any,
     early_stop: Any,
@@ -279,6 +280,7 @@ def _options(
         manifold_weld=_opt_bool(manifold_weld, "manifold_weld"),
         manifold=_opt_bool(manifold, "manifold"),
         fit=_opt_float(fit, "fit"),
+        candidates=_opt_int(candidates, "candidates", 1, 64),
         seed=_int(seed, "seed", 0, _U64_MAX),
     )
 
@@ -311,7 +313,8 @@ class Mesh:
         faces: ``(F, 3) uint32`` vertex indices of the triangles.
         metadata: what made the mesh; for :meth:`Model.generate`: ``faces_asked``,
             ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``vertices_fitted``
-            (``None`` with ``fit=0``), ``seconds``, ``seed`` and ``tokens`` (``(N, 9) uint32``,
+            (``None`` with ``fit=0``), ``candidate`` and ``candidate_distances`` (``None`` with one
+            candidate), ``seconds``, ``seed`` and ``tokens`` (``(N, 9) uint32``,
             the sampler's output); for :meth:`Model.inpaint` and
             :meth:`Model.complete`: see there.
 
@@ -421,6 +424,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -452,6 +456,10 @@ class Model:
             fit: after decoding, move each vertex by up to this many bins per axis (0 to 4) so that
                 the faces fit the source's points, never flipping a face; 0 keeps the vertices on
                 the model's grid (default 3; ``metadata["vertices_fitted"]`` says how many moved).
+            candidates: sample this many meshes (1 to 64; seeds drawn from ``seed``, the first is
+                ``seed`` itself) and keep the one whose surface is closest to the source's points
+                (Chamfer distance); costs as many runs (default 1). ``metadata["candidate"]`` says
+                which was kept (from 0), ``metadata["candidate_distances"]`` each one's distance.
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
                 (default True each; see ``tssr generate --help``).
             top_k: the AR baseline only: sample among the k likeliest tokens (0: all).
@@ -475,7 +483,8 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.generate(_source(source), n, options, **run))
@@ -497,6 +506,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -516,8 +526,8 @@ class Model:
                 mesh's own coordinates: every face with a vertex inside it (bounds included).
             faces: or the faces to regenerate: indices into ``mesh``'s faces (from 0; repeats count
                 once). Give exactly one of ``region`` and ``faces``.
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, remask_invalid,
-            face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, candidates,
+            remask_invalid, face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
                 seed seeds the sampler and the point sampling, as ``tssr inpaint --seed``).
 
         Returns:
@@ -526,7 +536,8 @@ class Model:
             ``kept_faces``, ``new_faces`` (in the result), ``new_asked`` (K), ``collapsed`` and
             ``non_manifold_dropped`` (new faces dropped: their vertices merged; they would give an
             edge a third face or repeat a face), ``vertices_fitted`` (new vertices moved by ``fit``;
-            the kept ones never move), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
+            the kept ones never move), ``candidate`` and ``candidate_distances`` (as
+            :meth:`generate`), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
             result's tokenization, ``(F, 9) uint32``). The same seed gives the same file as
             ``tssr inpaint --seed``.
 
@@ -542,7 +553,8 @@ class Model:
         k = _face_count(new_faces, "new_faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         # Neither or both of region and faces: the native module's TypeError.
@@ -566,6 +578,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -583,8 +596,8 @@ class Model:
             keep: the partial mesh to keep, in the same coordinates as ``source``: a path, a
                 ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``.
             faces: K, the new faces (the model's limit, :attr:`max_faces`, counts the kept faces too).
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, remask_invalid,
-            face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, candidates,
+            remask_invalid, face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
                 (``max_input_faces`` applies to both meshes).
 
         Returns:
@@ -602,7 +615,8 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, remask_invalid=remask_invalid,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
         return _result(self._inner.complete(_source(source), _mesh_source(keep, "keep"), n, options, **run))

@@ -55,6 +55,7 @@ class SamplerOptions:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        candidates: Optional[int] = None,
         seed: int = 0,
     ) -> SamplerOptions: ...
 
