@@ -259,14 +259,15 @@ impl Model {
         })?;
         let tokens = self.network().sample_canvas(&cond.cloud, &canvas, opts, on_step)?;
         let a = assemble::assemble(kept, &cond.frame, vocab, &tokens, &canvas, opts.decode_options())?;
-        let (mesh, fit) = match opts.fit > 0.0 {
+        let unit = cond.frame.mesh_to_unit(&a.mesh)?;
+        let (mesh, unit, fit) = match opts.fit > 0.0 {
             true => {
-                let (mesh, report) = fit_new_vertices(&a.mesh, kept.num_vertices(), cond, vocab, opts.fit)?;
-                (mesh, Some(report))
+                let (mesh, fitted, report) =
+                    fit_new_vertices(&a.mesh, &unit, kept.num_vertices(), cond, vocab, opts.fit)?;
+                (mesh, fitted, Some(report))
             }
-            false => (a.mesh, None),
+            false => (a.mesh, unit, None),
         };
-        let unit = cond.frame.mesh_to_unit(&mesh)?;
         Ok(Edit {
             tokens: tokenize_in(&mesh, cond.frame, vocab).tokens,
             unit,
@@ -282,18 +283,24 @@ impl Model {
     }
 }
 
-/// `mesh` (in the input's frame, its first `kept` vertices the kept ones) with the other vertices
-/// moved by up to `shift` bins to fit `cond`'s points; the kept vertices stay bit for bit (they are
-/// not even mapped to the unit frame and back).
-fn fit_new_vertices(mesh: &Mesh, kept: usize, cond: &Condition, vocab: Vocab, shift: f64) -> Result<(Mesh, FitReport)> {
-    let unit = cond.frame.mesh_to_unit(mesh)?;
-    let (fitted, report) = fit_vertices_after(&unit, &cond.cloud, kept, &FitOptions::for_bins(vocab.bins(), shift));
+/// `mesh` (in the input's frame, its first `kept` vertices the kept ones; `unit` the same in the
+/// unit frame) with the other vertices moved by up to `shift` bins to fit `cond`'s points, in both
+/// frames; the kept vertices stay bit for bit (they are not mapped to the unit frame and back).
+fn fit_new_vertices(
+    mesh: &Mesh,
+    unit: &Mesh,
+    kept: usize,
+    cond: &Condition,
+    vocab: Vocab,
+    shift: f64,
+) -> Result<(Mesh, Mesh, FitReport)> {
+    let (fitted, report) = fit_vertices_after(unit, &cond.cloud, kept, &FitOptions::for_bins(vocab.bins(), shift));
     let vertices = mesh.vertices()[..kept]
         .iter()
         .copied()
         .chain(fitted.vertices()[kept..].iter().map(|&u| geom::to32(cond.frame.from_unit(geom::to64(u)))))
         .collect();
-    Ok((Mesh::new(vertices, mesh.faces().to_vec())?, report))
+    Ok((Mesh::new(vertices, mesh.faces().to_vec())?, fitted, report))
 }
 
 #[cfg(test)]
