@@ -156,6 +156,8 @@ fn train_resume_generate_and_eval() {
         "6",
         "--steps",
         "3",
+        "--candidates",
+        "1",
         "--early-stop",
         "false",
         "--weld",
@@ -436,6 +438,8 @@ fn the_released_folder_is_a_checkpoint_and_imports() {
             method,
             "--steps",
             "3",
+            "--candidates",
+            "1",
             "--out",
             s(&out),
         ]);

@@ -127,7 +127,7 @@ mod tests {
         let mut runs = 0;
         let mut steps = Vec::new();
         let (_, choice) = best_of(
-            &SamplerOptions::default(),
+            &SamplerOptions { candidates: 1, ..Default::default() },
             5,
             &cloud,
             |r| steps.push((r.step, r.steps)),

@@ -300,7 +300,7 @@ mod tests {
         let shape = tssr_mesh::shapes::procedural(5, &Default::default()).mesh;
         let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
         let faces = FaceCount::new(12).unwrap();
-        let grid = SamplerOptions { steps: 3, weld: 0, fit: 0.0, ..Default::default() };
+        let grid = SamplerOptions { steps: 3, weld: 0, fit: 0.0, candidates: 1, ..Default::default() };
         let on_grid = m.generate(&cond, faces, &grid, |_| {}).unwrap();
         assert!(on_grid.fit.is_none());
         let fitted = m.generate(&cond, faces, &SamplerOptions { fit: 1.5, ..grid }, |_| {}).unwrap();
@@ -320,7 +320,7 @@ mod tests {
         let shape = tssr_mesh::shapes::procedural(6, &Default::default()).mesh;
         let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
         let faces = FaceCount::new(10).unwrap();
-        let one = SamplerOptions { steps: 2, seed: 5, ..Default::default() };
+        let one = SamplerOptions { steps: 2, seed: 5, candidates: 1, ..Default::default() };
         let four = SamplerOptions { candidates: 4, ..one };
         let mut reports = 0;
         let best = m.generate(&cond, faces, &four, |_| reports += 1).unwrap();

@@ -16,9 +16,6 @@ use tssr_model::{Method, StepReport};
 
 use crate::errors::{bug, invalid};
 
-/// T of the released sampler when `steps` is not given (the CLI's, the release's).
-const RELEASED_STEPS: usize = 200;
-
 /// Sampler options: the CLI's sampler flags (crates/cli/src/args/sampler.rs) and `--seed`, None for
 /// each default, with the CLI's checks and messages (named as parameters, not flags).
 #[pyclass(module = "tssr._tssr", name = "SamplerOptions", frozen)]
@@ -49,20 +46,21 @@ impl Options {
         candidates: Option<usize>,
         seed: u64,
     ) -> PyResult<Self> {
-        let d = tssr_model::SamplerOptions::default();
-        let (method, default_steps) = match method.replace('_', "-").as_str() {
-            "hybrid" => (Method::Hybrid, d.steps),
-            "mask-only" => (Method::MaskOnly, d.steps),
-            "released" => (Method::Released, RELEASED_STEPS),
+        let method = match method.replace('_', "-").as_str() {
+            "hybrid" => Method::Hybrid,
+            "mask-only" => Method::MaskOnly,
+            "released" => Method::Released,
             _ => {
                 return Err(invalid(format!(
                     "method must be \"hybrid\", \"mask-only\" or \"released\", got {method:?}"
                 )))
             }
         };
+        // The tuned defaults; the release's for the released sampler (the CLI's).
+        let d = tssr_model::SamplerOptions::for_method(method);
         let opts = tssr_model::SamplerOptions {
             method,
-            steps: steps.unwrap_or(default_steps),
+            steps: steps.unwrap_or(d.steps),
             sigma: sigma.unwrap_or(d.sigma),
             temperature: temperature.unwrap_or(d.temperature),
             remask_invalid: remask_invalid.unwrap_or(d.remask_invalid),

@@ -145,10 +145,10 @@ def test_the_kept_faces_come_back_bit_for_bit_first_and_in_order(model, barrel, 
 
 def test_progress_reports_every_step_and_its_exception_stops_the_edit(model, barrel, part, tmp_path):
     calls = []
-    model.inpaint(barrel, 5, region=TOP, steps=6, early_stop=False, progress=lambda s, n: calls.append((s, n)))
+    model.inpaint(barrel, 5, region=TOP, steps=6, early_stop=False, candidates=1, progress=lambda s, n: calls.append((s, n)))
     assert calls == [(k, 6) for k in range(1, 7)]
     calls.clear()
-    model.complete(barrel, part, 5, steps=4, early_stop=False, progress=lambda s, n: calls.append((s, n)))
+    model.complete(barrel, part, 5, steps=4, early_stop=False, candidates=1, progress=lambda s, n: calls.append((s, n)))
     assert calls == [(k, 4) for k in range(1, 5)]
 
     class Stop(Exception):

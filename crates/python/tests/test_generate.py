@@ -101,7 +101,7 @@ def test_sampler_options_are_the_cli_flags(model, run_cli, tmp_path, cabinet):
 
 
 def test_the_result_is_numpy_arrays_with_metadata(model, barrel):
-    mesh = model.generate(barrel, 30, seed=2, steps=4, early_stop=False)
+    mesh = model.generate(barrel, 30, seed=2, steps=4, early_stop=False, candidates=1)
     assert mesh.vertices.dtype == np.float32 and mesh.vertices.ndim == 2 and mesh.vertices.shape[1] == 3
     assert mesh.faces.dtype == np.uint32 and mesh.faces.shape[1] == 3
     assert 0 < len(mesh.faces) <= 30 and int(mesh.faces.max()) < len(mesh.vertices)
@@ -126,7 +126,7 @@ def test_candidates_keep_the_closest_and_say_so(model, barrel):
     d = md["candidate_distances"]
     assert len(d) == 3 and md["candidate"] in (0, 1, 2) and d[md["candidate"]] == min(d)
     assert calls == [(k, 9) for k in range(1, 10)]
-    one = model.generate(barrel, 20, seed=3, steps=3, early_stop=False)
+    one = model.generate(barrel, 20, seed=3, steps=3, early_stop=False, candidates=1)
     assert one.metadata["candidate"] is None and one.metadata["candidate_distances"] is None
     if md["candidate"] == 0:
         assert np.array_equal(one.metadata["tokens"], md["tokens"]), "candidate 0 is the one-run answer"
@@ -150,7 +150,7 @@ def test_a_checkpoint_file_loads_as_the_builtin(model, repo, barrel, tmp_path):
 
 def test_progress_reports_every_step(model, barrel):
     calls = []
-    model.generate(barrel, 20, seed=1, steps=6, early_stop=False, progress=lambda s, n: calls.append((s, n)))
+    model.generate(barrel, 20, seed=1, steps=6, early_stop=False, candidates=1, progress=lambda s, n: calls.append((s, n)))
     assert calls == [(k, 6) for k in range(1, 7)]
 
 

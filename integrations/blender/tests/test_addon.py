@@ -258,24 +258,25 @@ def test_example_matches_cli():
     barrel = bpy.context.selected_objects[0]
     before = snapshot(barrel)
     select_only(barrel)
-    new = remesh(face_mode="COUNT", faces=40, seed=3)
+    # One candidate: the choice among several is made against the input's surface samples, Blender's
+    # own here, so it may pick another candidate than the CLI's (their distances can differ by 1 %).
+    new = remesh(face_mode="COUNT", faces=40, seed=3, candidates=1)
     obj = check_result(new, barrel, asked=40)
     assert snapshot(barrel) == before, "the source changed"
-    out, log = cli_generate(EXAMPLE, 40, 3)
+    out, log = cli_generate(EXAMPLE, 40, 3, extra=["--candidates", "1"])
     cli = [(x, -z, y) for x, y, z in read_obj_vertices(out)]  # the importer's y-up → z-up
     select_only(barrel)
-    grid = check_result(remesh(face_mode="COUNT", faces=40, seed=3, fit=0.0), barrel, asked=40)
+    grid = check_result(remesh(face_mode="COUNT", faces=40, seed=3, fit=0.0, candidates=1), barrel, asked=40)
     assert grid["tssr"]["fit"] == 0.0
-    out_grid, _ = cli_generate(EXAMPLE, 40, 3, extra=["--fit", "0"])
+    out_grid, _ = cli_generate(EXAMPLE, 40, 3, extra=["--fit", "0", "--candidates", "1"])
     cli_grid = [(x, -z, y) for x, y, z in read_obj_vertices(out_grid)]
     # On the grid (fit 0) the answers are the same. The vertex fit (on by default, 3 bins) solves a
     # least-squares problem on the input's surface samples, which need not be the CLI's (Blender
     # hands the barrel over as its own triangles, z up): there a vertex was seen up to 1.9 bins
     # from the CLI's, inside the 2 × 3 bins that the fit's box allows around the shared grid answer.
     same_points(world_vertices(grid), cli_grid, tol=1e-4)
-    # With candidates the choice is made against the input's surface samples, Blender's own here,
-    # so it may pick another candidate than the CLI's (their distances can differ by 1 %): the
-    # setting is checked to reach tssr (test_candidates_reach_the_binary), not the answer.
+    # With several candidates the setting is checked to reach tssr (test_candidates_reach_the_binary),
+    # not the answer.
     select_only(barrel)
     best = check_result(remesh(face_mode="COUNT", faces=40, seed=3, candidates=2), barrel, asked=40)
     assert best["tssr"]["candidates"] == 2
@@ -442,7 +443,7 @@ def test_progress_from_stderr():
     coords = [0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1]
     tris = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
     seen = []
-    job = backend.start("BINARY", TSSR, coords, tris, 60, seed=0, steps=4)
+    job = backend.start("BINARY", TSSR, coords, tris, 60, seed=0, steps=4, candidates=1)
     job.wait(lambda j: seen.append(j.status()))
     vertices, faces = job.result()
     assert faces and vertices
@@ -458,7 +459,8 @@ def test_progress_from_stderr():
 
 
 def test_candidates_reach_the_binary():
-    """The Candidates setting becomes --candidates: tssr runs K × T steps and says which it kept."""
+    """The Candidates setting becomes --candidates: tssr runs K × T steps and says which it kept;
+    0 leaves tssr's default (2)."""
     backend = sys.modules[MODULE + ".backend"]
     coords = [0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1]
     tris = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
@@ -470,8 +472,11 @@ def test_candidates_reach_the_binary():
     assert "kept candidate" in job.output() and "of 3" in job.output(), job.output()
     if os.name == "posix":
         assert job.total == 6, (job.total, job.output())
-    one = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2)
-    assert "--candidates" not in one.argv, one.argv
+    default = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2)
+    assert "--candidates" not in default.argv, default.argv
+    default.wait()
+    assert "of 2" in default.output(), default.output()
+    one = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=1)
     one.wait()
     assert "kept candidate" not in one.output(), one.output()
 

@@ -95,7 +95,7 @@ def scenario():
         f.write('#!/bin/sh\nexec "%s" "$@" --early-stop false\n' % t.TSSR)
     os.chmod(wrapper, 0o755)
     t.prefs().binary = wrapper
-    ret = yield from run_modal(record, faces=120, steps=8)
+    ret = yield from run_modal(record, faces=120, steps=8, candidates=1)
     assert ret == {"ENDED"}, ret
     new = [o for o in bpy.data.objects if o not in objs]
     t.check_result(new, ico, asked=120)

@@ -117,7 +117,7 @@ def _settings_props(options=frozenset()):
         "steps": IntProperty(
             options=set(options),
             name="Steps",
-            description="Denoising steps (0: tssr's default, 5)",
+            description="Denoising steps (0: tssr's default, 3)",
             default=0,
             min=0,
             soft_max=200,
@@ -135,9 +135,9 @@ def _settings_props(options=frozenset()):
             options=set(options),
             name="Candidates",
             description="Generate this many meshes and keep the one closest to the source's surface "
-            "(each costs a run; 1: one run)",
-            default=1,
-            min=1,
+            "(each costs a run; 0: tssr's default, 2)",
+            default=0,
+            min=0,
             max=64,
             soft_max=8,
         ),

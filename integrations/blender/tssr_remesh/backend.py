@@ -119,7 +119,7 @@ class BinaryJob:
 
     backend = "binary"
 
-    def __init__(self, exe, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=1, checkpoint="", threads=0):
+    def __init__(self, exe, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0):
         self.step = 0
         self.total = 0
         self.started = time.monotonic()
@@ -144,7 +144,7 @@ class BinaryJob:
         if steps > 0:
             argv += ["--steps", str(steps)]
         argv += ["--fit", repr(float(fit))]
-        if candidates > 1:
+        if candidates > 0:
             argv += ["--candidates", str(candidates)]
         if checkpoint:
             argv += ["--checkpoint", checkpoint]
@@ -336,7 +336,7 @@ class PackageJob:
 
     backend = "package"
 
-    def __init__(self, tssr, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=1, checkpoint="", threads=0):
+    def __init__(self, tssr, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0):
         import numpy as np
 
         self.program = "%s (Python package)" % getattr(tssr, "__file__", "tssr")
@@ -352,7 +352,7 @@ class PackageJob:
         kwargs = {"seed": int(seed), "fit": float(fit)}
         if steps > 0:
             kwargs["steps"] = int(steps)
-        if candidates > 1:
+        if candidates > 0:
             kwargs["candidates"] = int(candidates)
 
         def work():
@@ -397,7 +397,7 @@ class PackageJob:
         pass
 
 
-def start(backend, binary, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=1, checkpoint="", threads=0, bundled_dir=None):
+def start(backend, binary, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0, bundled_dir=None):
     """Start a job with backend 'AUTO' (the package when it imports, else the binary), 'PACKAGE'
     or 'BINARY'; ``binary`` as for find_binary."""
     if backend in ("AUTO", "PACKAGE"):

@@ -14,13 +14,10 @@ pub enum MethodArg {
     Released,
 }
 
-/// T of the released sampler when --steps is not given (the release's).
-const RELEASED_STEPS: usize = 200;
-
 /// Sampler flags (method.md §5); the defaults are the settings tuned on the validation split.
 #[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SamplerArgs {
-    /// T: denoising steps [default: 5; 200 with --method released].
+    /// T: denoising steps [default: 3; 200 with --method released].
     #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_STEPS as u64), |v| v as usize))]
     pub steps: Option<usize>,
     /// σ: re-mask the refiner's tokens whose φ confidence is below this.
@@ -66,21 +63,21 @@ pub struct SamplerArgs {
     #[arg(long, value_name = "BINS", default_value_t = SamplerOptions::default().fit, allow_negative_numbers = true)]
     pub fit: f64,
     /// Sample this many meshes (seeds drawn from --seed) and keep the one closest to the input
-    /// points (Chamfer distance); costs as many sampler runs.
-    #[arg(long, value_name = "K", default_value_t = SamplerOptions::default().candidates, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
-    pub candidates: usize,
+    /// points (Chamfer distance); costs as many sampler runs [default: 2; 1 with --method released].
+    #[arg(long, value_name = "K", value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
+    pub candidates: Option<usize>,
 }
 
 impl SamplerArgs {
     pub fn options(&self, seed: u64) -> Result<SamplerOptions> {
-        let (method, steps) = match self.method {
-            MethodArg::Hybrid => (Method::Hybrid, SamplerOptions::default().steps),
-            MethodArg::MaskOnly => (Method::MaskOnly, SamplerOptions::default().steps),
-            MethodArg::Released => (Method::Released, RELEASED_STEPS),
-        };
+        let d = SamplerOptions::for_method(match self.method {
+            MethodArg::Hybrid => Method::Hybrid,
+            MethodArg::MaskOnly => Method::MaskOnly,
+            MethodArg::Released => Method::Released,
+        });
         let opts = SamplerOptions {
-            method,
-            steps: self.steps.unwrap_or(steps),
+            method: d.method,
+            steps: self.steps.unwrap_or(d.steps),
             sigma: self.sigma,
             temperature: self.temperature,
             remask_invalid: self.remask_invalid,
@@ -93,7 +90,7 @@ impl SamplerArgs {
             manifold_weld: self.manifold_weld,
             manifold: self.manifold,
             fit: self.fit,
-            candidates: self.candidates,
+            candidates: self.candidates.unwrap_or(d.candidates),
         };
         // The ranges clap cannot check (σ, τ and the fit are floats), with the flag's name.
         opts.check().map_err(|e| anyhow::anyhow!("--{} {}", e.name.replace('_', "-"), e.problem))?;

@@ -112,13 +112,16 @@ pub struct InvalidOption {
 
 impl Default for SamplerOptions {
     fn default() -> Self {
-        // Tuned on 32 held-out validation shapes with the built-in model (weights/README.md):
-        // T = 5 beat T = 3, 10 and 20; τ = 1 beat 0.7 and greedy; re-masking invalid faces beat
-        // exact Algorithm 2; hybrid beat mask-only. The face grammar, on 64 validation shapes of
+        // Tuned on 32 held-out validation shapes with the stage-1 model (weights/README.md):
+        // τ = 1 beat 0.7 and greedy (on the stage-7 model 0.7 and 0.85 were within seed noise);
+        // re-masking invalid faces beat exact Algorithm 2; hybrid beat mask-only. The face grammar, on 64 validation shapes of
         // 12–200 faces: median F1 0.170 → 0.216, faces out / asked 0.49 → 0.75 (docs/results.md).
         SamplerOptions {
             method: Method::Hybrid,
-            steps: 5,
+            // T = 3 with 2 candidates (below): on the stage-7 model T = 3 / 5 / 8 / 12 alone were within
+            // seed noise (mean of three seeds' median F1 0.498 / 0.505 / 0.502 / 0.495), and 3 steps
+            // make room for more candidates (weights/README.md, sampler settings).
+            steps: 3,
             sigma: 0.5,
             temperature: 1.0,
             remask_invalid: true,
@@ -142,7 +145,12 @@ impl Default for SamplerOptions {
             // 0.402 / 0.410 → 0.498 / 0.480 / 0.499; 1.5 and 2 bins gained less on the mean, 4 no more
             // (docs/results.md, levers).
             fit: 3.0,
-            candidates: 1,
+            // The best of 2 candidates at T = 3, on 64 validation shapes over sampler seeds 0 / 1 / 2
+            // (stage-8 model): median F1 0.499 / 0.561 / 0.527 (1 candidate, T = 5) → 0.569 / 0.568 /
+            // 0.551, at 0.8 s instead of 0.7 s per 100-face mesh on 2 cores (AMD EPYC): the best F1
+            // within the ≤ 1 s aim. 4 candidates at T = 3: 0.584 / 0.587 / 0.586 at 1.7 s
+            // (weights/README.md, sampler settings).
+            candidates: 2,
         }
     }
 }
@@ -157,6 +165,19 @@ impl SamplerOptions {
     pub const MAX_WELD: u32 = 8;
     /// The most candidates a run may sample.
     pub const MAX_CANDIDATES: usize = 64;
+    /// T of the authors' released sampler.
+    pub const RELEASED_STEPS: usize = 200;
+
+    /// The defaults for `method`: the tuned ones, except for the released sampler, whose defaults
+    /// are the release's (T = 200, one run).
+    pub fn for_method(method: Method) -> SamplerOptions {
+        match method {
+            Method::Released => {
+                SamplerOptions { method, steps: Self::RELEASED_STEPS, candidates: 1, ..Default::default() }
+            }
+            _ => SamplerOptions { method, ..Default::default() },
+        }
+    }
 
     /// Check every setting's range (the front ends' shared rules; the sampler refuses what fails).
     pub fn check(&self) -> std::result::Result<(), InvalidOption> {
@@ -826,6 +847,9 @@ mod tests {
             assert!(e.contains(why), "{e}");
         }
         assert_eq!(opts.check(), Ok(()));
+        let released = SamplerOptions::for_method(Method::Released);
+        assert_eq!((released.steps, released.candidates), (200, 1), "the release's defaults");
+        assert_eq!(SamplerOptions::for_method(Method::Hybrid), SamplerOptions::default());
         let few = PointCloud::new(cloud.points()[..3].to_vec(), Some(cloud.normals()[..3].to_vec())).unwrap();
         let e = sample_tokens(&net, &few, FaceCount::new(2).unwrap(), &opts, |_| {}).err().unwrap().to_string();
         assert!(e.contains("points"), "{e}");

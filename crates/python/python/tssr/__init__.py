@@ -441,7 +441,7 @@ class Model:
                 a ``trimesh.Trimesh``).
             faces: N, the faces to generate (1 to :attr:`max_faces`). Welding may merge a few away
                 (``metadata["faces_generated"]`` is N, ``len(mesh.faces)`` what is left).
-            steps: T, denoising steps (default 5; 200 with ``method="released"``).
+            steps: T, denoising steps (default 3; 200 with ``method="released"``).
             seed: seeds the point sampling and the sampler: the same seed, the same mesh (and the
                 same file as ``tssr generate --seed``).
             temperature: τ; 0 is greedy, above 0 samples from softmax(logits/τ) (default 1).
@@ -458,8 +458,9 @@ class Model:
                 the model's grid (default 3; ``metadata["vertices_fitted"]`` says how many moved).
             candidates: sample this many meshes (1 to 64; seeds drawn from ``seed``, the first is
                 ``seed`` itself) and keep the one whose surface is closest to the source's points
-                (Chamfer distance); costs as many runs (default 1). ``metadata["candidate"]`` says
-                which was kept (from 0), ``metadata["candidate_distances"]`` each one's distance.
+                (Chamfer distance); costs as many runs (default 2; 1 with ``method="released"``).
+                ``metadata["candidate"]`` says which was kept (from 0),
+                ``metadata["candidate_distances"]`` each one's distance.
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
                 (default True each; see ``tssr generate --help``).
             top_k: the AR baseline only: sample among the k likeliest tokens (0: all).
