@@ -43,7 +43,8 @@ pub struct Args {
     /// Also write a PNG: input points | generated | input mesh.
     #[arg(long)]
     render: Option<PathBuf>,
-    /// Also write the mesh after every step (step-KKK.obj) into this directory.
+    /// Also write the mesh after every step (step-KKK.obj) into this directory; with several
+    /// candidates, every candidate's steps in turn (candidate k's step j is step k·T + j).
     #[arg(long)]
     save_steps: Option<PathBuf>,
     #[command(flatten)]
