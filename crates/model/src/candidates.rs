@@ -6,7 +6,7 @@
 use tssr_mesh::metrics::chamfer_to_points;
 use tssr_mesh::{Mesh, PointCloud};
 
-use crate::error::Result;
+use crate::error::{ModelError, Result};
 use crate::tssr::sampler::{SamplerOptions, StepReport};
 
 /// What choosing among candidates found.
@@ -35,6 +35,7 @@ pub fn candidate_seed(seed: u64, k: usize) -> u64 {
 /// whose unit-frame mesh (`unit`) is closest to `cloud`; ties keep the earlier candidate. The step
 /// reports go on to `on_step` numbered across the runs (candidate k's step j as step k·T + j of
 /// K·T, T = `steps_each`). With one candidate `sample` runs once, unscored, and nothing is chosen.
+/// `opts` is checked first ([`SamplerOptions::check`]), before any run.
 pub(crate) fn best_of<T>(
     opts: &SamplerOptions,
     steps_each: usize,
@@ -43,7 +44,8 @@ pub(crate) fn best_of<T>(
     mut sample: impl FnMut(&SamplerOptions, &mut dyn FnMut(&StepReport<'_>)) -> Result<T>,
     unit: impl Fn(&T) -> &Mesh,
 ) -> Result<(T, Option<Choice>)> {
-    let k_all = opts.candidates.max(1);
+    opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
+    let k_all = opts.candidates;
     if k_all == 1 {
         return Ok((sample(opts, &mut on_step)?, None));
     }

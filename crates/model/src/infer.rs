@@ -219,7 +219,6 @@ impl Model {
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
         self.check_faces(faces)?;
-        opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
         let each = self.net.step_reports(opts);
         let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| self.generate_once(cond, faces, o, hook);
         let (generation, choice) = best_of(opts, each, &cond.cloud, on_step, once, |g: &Generation| &g.unit)?;

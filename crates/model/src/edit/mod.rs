@@ -227,7 +227,6 @@ impl Model {
         opts: &SamplerOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Edit> {
-        opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
         let each = self.network().step_reports(opts);
         let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| {
             self.edit_once(cond, kept, cells, new_faces, o, hook)
