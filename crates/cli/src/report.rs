@@ -158,7 +158,7 @@ fn csv(rows: &[Row]) -> String {
 /// The settings line of the report (the summary `s` gives the number of meshes).
 fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
     format!(
-        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}, vertex fit {}, candidates {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
+        "{} meshes; strategy {}; sampler {:?}, T = {}, σ = {}, τ = {}, re-mask invalid faces {}, face grammar {}; weld {} bin(s), manifold weld {}, manifold filter {}, vertex fit {}, orient {}, candidates {}; metrics on {} samples per surface, F1 at τ = 0.02 in the [−1, 1] frame.",
         s.meshes,
         o.strategy.name(),
         o.sampler.method,
@@ -171,6 +171,7 @@ fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
         o.sampler.manifold_weld,
         o.sampler.manifold,
         o.sampler.fit,
+        o.sampler.orient,
         o.sampler.candidates,
         o.metric_points
     )
@@ -179,8 +180,9 @@ fn settings_sentence(o: &EvalOptions, s: &Summary) -> String {
 /// The note under the summary table (`clean`: how the column's name is written).
 fn note(s: &Summary, clean: &str) -> String {
     let mut note = format!(
-        "Means; {clean}: no degenerate and no non-manifold faces. Median CD-L1 {:.4}, median NC {:.4}.",
-        s.median.cd_l1, s.median.nc
+        "Means; {clean}: no degenerate and no non-manifold faces. Median CD-L1 {:.4}, median NC {:.4}, \
+         median facing {:.4} (NC with the sign kept: the winding counts), median misoriented edges {}.",
+        s.median.cd_l1, s.median.nc, s.median.facing, s.misoriented_edges
     );
     if let Some(g) = s.grid_offsets.filter(|g| g.total() > 0) {
         let share = |k: usize| 100.0 * k as f64 / g.total() as f64;

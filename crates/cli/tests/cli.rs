@@ -20,9 +20,16 @@ fn inspect_json_has_the_contract_keys() {
     let o = tssr(&["inspect", s(&tetra_obj(dir.path())), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    for k in
-        ["faces", "vertices", "components", "boundary_edges", "non_manifold_edges", "degenerate_faces", "watertight"]
-    {
+    for k in [
+        "faces",
+        "vertices",
+        "components",
+        "boundary_edges",
+        "non_manifold_edges",
+        "degenerate_faces",
+        "misoriented_edges",
+        "watertight",
+    ] {
         assert!(v.get(k).is_some(), "missing key {k}: {v}");
     }
     assert_eq!(v["faces"], 4);

@@ -93,6 +93,34 @@ impl Bvh {
         best.distance = best_d2.sqrt();
         Some(best)
     }
+
+    /// Every face within `tolerance` of the closest distance to `p` (the closest face and those
+    /// tied with it, e.g. coincident faces), into `faces`; the closest distance, `None` for an
+    /// empty mesh.
+    pub fn closest_faces(&self, p: V3, tolerance: f64, faces: &mut Vec<usize>) -> Option<f64> {
+        faces.clear();
+        let nearest = self.closest(p)?;
+        let reach = nearest.distance + tolerance;
+        let mut stack: Vec<u32> = vec![0];
+        while let Some(n) = stack.pop() {
+            let node = self.nodes[n as usize];
+            if node.bounds.dist2(p) > reach * reach {
+                continue;
+            }
+            if node.count == 0 {
+                stack.extend([node.first, node.first + 1]);
+                continue;
+            }
+            for i in node.first..node.first + node.count {
+                let [a, b, c] = self.tris[i as usize];
+                if geom::norm(geom::sub(closest_point_on_triangle(p, a, b, c), p)) <= reach {
+                    faces.push(self.faces[i as usize] as usize);
+                }
+            }
+        }
+        faces.sort_unstable();
+        Some(nearest.distance)
+    }
 }
 
 fn build(nodes: &mut Vec<Node>, at: usize, order: &mut [u32], offset: usize, tris: &[[V3; 3]], centroids: &[V3]) {

@@ -6,6 +6,7 @@
 //!   and the authors' released one (official-format.md §5, [`tokenizer::released`]).
 //! - [`pointcloud`]: area-uniform surface samples with normals, farthest-point sampling, point IO.
 //! - [`fit`]: decoded vertices moved (within a bin or two) to fit the input points.
+//! - [`orient`]: decoded faces' windings made consistent and facing the input points' normals.
 //! - [`metrics`]: HD, CD-L1, CD-L2, NC, F1 of method.md §6 through a [`bvh`]; the [`topology`] report.
 //! - [`shapes`]: a seeded generator of artist-like low-poly shapes.
 //! - `render` (default feature `render`): flat-shaded PNG renders, multi-view sheets, line charts.
@@ -23,6 +24,7 @@ pub mod bvh;
 pub mod fit;
 pub mod io;
 pub mod metrics;
+pub mod orient;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod shapes;

@@ -44,12 +44,17 @@ pub struct Metrics {
     pub nc: f64,
     /// F1 at τ of precision (prediction samples within τ of the GT) and recall (the reverse).
     pub f1: f64,
+    /// Facing: NC with the sign kept, the mean n · n_closest of both directions, in [−1, 1]: a face
+    /// that shows the GT's back side counts against (1: every sample faces the GT's way). Metrics
+    /// stored before it existed read as 0.
+    #[serde(default)]
+    pub facing: f64,
 }
 
 /// One direction: from samples of `from` to the surface of `to`.
 struct Directed {
     dist: Vec<f64>,
-    /// |n_p · n_closest| per sample.
+    /// n_p · n_closest per sample.
     normal_agreement: Vec<f64>,
 }
 
@@ -58,7 +63,7 @@ fn directed(samples: &[(V3, usize)], from: &Mesh, to: &Mesh, bvh: &Bvh) -> Direc
         .par_iter()
         .map(|&(p, f)| {
             let c = bvh.closest(p).expect("the target mesh is not empty");
-            (c.distance, geom::dot(from.face_normal(f), to.face_normal(c.face)).abs())
+            (c.distance, geom::dot(from.face_normal(f), to.face_normal(c.face)))
         })
         .unzip();
     Directed { dist, normal_agreement }
@@ -115,6 +120,7 @@ pub fn chamfer_to_points(mesh: &Mesh, cloud: &PointCloud, samples: usize, seed: 
 
 fn from_distances(pg: &Directed, gp: &Directed, tau: f64) -> Metrics {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let mean_abs = |v: &[f64]| v.iter().map(|d| d.abs()).sum::<f64>() / v.len().max(1) as f64;
     let mean_sq = |v: &[f64]| v.iter().map(|d| d * d).sum::<f64>() / v.len().max(1) as f64;
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     let share_within = |v: &[f64]| v.iter().filter(|&&d| d < tau).count() as f64 / v.len().max(1) as f64;
@@ -123,8 +129,9 @@ fn from_distances(pg: &Directed, gp: &Directed, tau: f64) -> Metrics {
         hd: max(&pg.dist).max(max(&gp.dist)),
         cd_l1: mean(&pg.dist) + mean(&gp.dist),
         cd_l2: (mean_sq(&pg.dist) + mean_sq(&gp.dist)) * 1e3,
-        nc: 0.5 * (mean(&pg.normal_agreement) + mean(&gp.normal_agreement)),
+        nc: 0.5 * (mean_abs(&pg.normal_agreement) + mean_abs(&gp.normal_agreement)),
         f1: if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 },
+        facing: 0.5 * (mean(&pg.normal_agreement) + mean(&gp.normal_agreement)),
     }
 }
 
@@ -153,6 +160,23 @@ mod tests {
         let r = compute(&m, &m, &MetricOptions::default()).unwrap();
         assert!(r.hd < 1e-9 && r.cd_l1 < 1e-9 && r.cd_l2 < 1e-12, "{r:?}");
         assert!((r.nc - 1.0).abs() < 1e-12 && r.f1 == 1.0, "{r:?}");
+        assert!((r.facing - 1.0).abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn facing_sees_the_winding_that_nc_ignores() {
+        let m = cuboid([0.; 3], [1., 2., 3.]);
+        let inside_out = compute(&m.flipped(), &m, &MetricOptions::default()).unwrap();
+        assert!((inside_out.nc - 1.0).abs() < 1e-12 && inside_out.f1 == 1.0, "{inside_out:?}");
+        assert!((inside_out.facing + 1.0).abs() < 1e-12, "{inside_out:?}");
+        // Two of the twelve faces turned: about their share of the area faces the wrong way.
+        let (v, mut f) = m.clone().into_parts();
+        let share = (m.face_area(0) + m.face_area(1)) / m.total_area();
+        f[0] = [f[0][0], f[0][2], f[0][1]];
+        f[1] = [f[1][0], f[1][2], f[1][1]];
+        let r =
+            compute(&Mesh::new(v, f).unwrap(), &m, &MetricOptions { points: 40_000, ..Default::default() }).unwrap();
+        assert!((r.facing - (1.0 - 2.0 * share)).abs() < 0.02, "{r:?} share {share}");
     }
 
     #[test]

@@ -20,6 +20,11 @@ pub struct TopologyReport {
     pub non_manifold_edges: usize,
     /// Faces with a repeated vertex or (near) zero area.
     pub degenerate_faces: usize,
+    /// Manifold edges (two faces) that both faces run the same way: the windings disagree there,
+    /// and one of the two shows its back ([`crate::orient`]). Reports stored before it existed
+    /// read as 0.
+    #[serde(default)]
+    pub misoriented_edges: usize,
     /// Non-empty, no boundary and no non-manifold edge.
     pub watertight: bool,
 }
@@ -74,7 +79,8 @@ pub fn topology(mesh: &Mesh) -> TopologyReport {
         x
     }
     let mut used = vec![false; n];
-    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.num_faces() * 3 / 2 + 1);
+    // Undirected edge → (faces, runs from its lower to its higher vertex minus the reverse).
+    let mut edges: HashMap<(u32, u32), (u32, i32)> = HashMap::with_capacity(mesh.num_faces() * 3 / 2 + 1);
     let scale = mesh.bbox().longest_side();
     let area_eps = 1e-12 * scale * scale;
     let mut degenerate_faces = 0;
@@ -87,7 +93,8 @@ pub fn topology(mesh: &Mesh) -> TopologyReport {
             used[f[k] as usize] = true;
             let (a, b) = (f[k], f[(k + 1) % 3]);
             if a != b {
-                *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+                let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+                *e = (e.0 + 1, e.1 + if a < b { 1 } else { -1 });
             }
             let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
             if ra != rb {
@@ -97,8 +104,9 @@ pub fn topology(mesh: &Mesh) -> TopologyReport {
     }
     let vertices = used.iter().filter(|&&u| u).count();
     let components = (0..n as u32).filter(|&v| used[v as usize] && find(&mut parent, v) == v).count();
-    let boundary_edges = edges.values().filter(|&&c| c == 1).count();
-    let non_manifold_edges = edges.values().filter(|&&c| c > 2).count();
+    let boundary_edges = edges.values().filter(|&&(c, _)| c == 1).count();
+    let non_manifold_edges = edges.values().filter(|&&(c, _)| c > 2).count();
+    let misoriented_edges = edges.values().filter(|&&(c, net)| c == 2 && net != 0).count();
     TopologyReport {
         faces: mesh.num_faces(),
         vertices,
@@ -106,6 +114,7 @@ pub fn topology(mesh: &Mesh) -> TopologyReport {
         boundary_edges,
         non_manifold_edges,
         degenerate_faces,
+        misoriented_edges,
         watertight: mesh.num_faces() > 0 && boundary_edges == 0 && non_manifold_edges == 0,
     }
 }
@@ -128,6 +137,7 @@ mod tests {
                 boundary_edges: 0,
                 non_manifold_edges: 0,
                 degenerate_faces: 0,
+                misoriented_edges: 0,
                 watertight: true
             }
         );
@@ -151,6 +161,12 @@ mod tests {
         .unwrap();
         let r = topology(&fan);
         assert_eq!((r.non_manifold_edges, r.degenerate_faces), (1, 1));
+        // One face turned over: its three edges each see two faces running them the same way.
+        let t = tetra();
+        let mut faces = t.faces().to_vec();
+        faces[0] = [faces[0][0], faces[0][2], faces[0][1]];
+        let turned = Mesh::new(t.vertices().to_vec(), faces).unwrap();
+        assert_eq!((topology(&turned).misoriented_edges, topology(&t.flipped()).misoriented_edges), (3, 0));
     }
 
     #[test]

@@ -319,6 +319,10 @@ pub struct Summary {
     pub clean: f64,
     /// Share of watertight outputs.
     pub watertight: f64,
+    /// Median over the rows of the manifold edges whose two faces disagree on the winding
+    /// ([`TopologyReport::misoriented_edges`]); summaries stored before it existed read as 0.
+    #[serde(default)]
+    pub misoriented_edges: f64,
     /// Mean over the rows of faces out / faces asked.
     pub faces_out_over_asked: f64,
     /// Mean generation wall time per mesh, seconds.
@@ -362,6 +366,7 @@ pub fn summarize(rows: &[Row]) -> Summary {
         cd_l2: stat(over_ok(|m| m.cd_l2)),
         nc: stat(with_zeros(|m| m.nc)),
         f1: stat(with_zeros(|m| m.f1)),
+        facing: stat(with_zeros(|m| m.facing)),
     };
     Summary {
         meshes: rows.len(),
@@ -370,6 +375,7 @@ pub fn summarize(rows: &[Row]) -> Summary {
         median: over(median),
         clean: rows.iter().filter(|r| r.clean()).count() as f64 / n,
         watertight: rows.iter().filter(|r| r.topology.watertight).count() as f64 / n,
+        misoriented_edges: median(rows.iter().map(|r| r.topology.misoriented_edges as f64).collect()),
         faces_out_over_asked: rows.iter().map(|r| r.faces_out as f64 / r.faces_asked as f64).sum::<f64>() / n,
         seconds_per_mesh: rows.iter().map(|r| r.seconds).sum::<f64>() / n,
         grid_offsets: rows.iter().filter_map(|r| r.grid_offsets).reduce(|a, b| a + b),
@@ -456,7 +462,7 @@ mod tests {
         assert!((0.0..=1.0).contains(&s.median.f1) && (0.0..=1.0).contains(&s.clean));
         // The summary of a perfect row is perfect.
         let perfect = Row {
-            metrics: Some(Metrics { hd: 0.0, cd_l1: 0.0, cd_l2: 0.0, nc: 1.0, f1: 1.0 }),
+            metrics: Some(Metrics { hd: 0.0, cd_l1: 0.0, cd_l2: 0.0, nc: 1.0, f1: 1.0, facing: 1.0 }),
             faces_out: 10,
             faces_asked: 10,
             ..rows[0].clone()

@@ -16,6 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::fit::{fit_vertices, FitOptions, FitReport};
 use tssr_mesh::io::Input;
+use tssr_mesh::orient::{orient_faces, OrientReport};
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::topology::keep_manifold_edges;
@@ -125,6 +126,8 @@ pub struct Generation {
     pub non_manifold_dropped: usize,
     /// What fitting the vertices to the input points did (with [`SamplerOptions::fit`]).
     pub fit: Option<FitReport>,
+    /// What orienting the faces did (with [`SamplerOptions::orient`]).
+    pub orient: Option<OrientReport>,
     /// Which candidate was kept and how close each came (with [`SamplerOptions::candidates`] > 1).
     pub choice: Option<Choice>,
     /// The same mesh in the input's frame.
@@ -208,9 +211,9 @@ impl Model {
 
     /// Algorithm 2 for `faces` faces on `cond` (the AR baseline: decoding until [EOS] or `faces`
     /// faces, with `opts`' temperature and seed), decoded with vertices welded within `opts.weld`
-    /// bins, then (with `opts.manifold`, `opts.fit`) filtered and fitted to `cond`'s points; with
-    /// `opts.candidates` > 1, the run of that many whose mesh is closest to `cond`'s points (the
-    /// [`Choice`] says which).
+    /// bins, then (with `opts.manifold`, `opts.fit`, `opts.orient`) filtered, fitted to `cond`'s
+    /// points and oriented; with `opts.candidates` > 1, the run of that many whose mesh is closest
+    /// to `cond`'s points (the [`Choice`] says which).
     pub fn generate(
         &self,
         cond: &Condition,
@@ -222,10 +225,16 @@ impl Model {
         let each = self.net.step_reports(opts);
         let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| self.generate_once(cond, faces, o, hook);
         let (generation, choice) = best_of(opts, each, &cond.cloud, on_step, once, |g: &Generation| &g.unit)?;
-        Ok(Generation { choice, ..generation })
+        if !opts.orient {
+            return Ok(Generation { choice, ..generation });
+        }
+        // Orienting moves no vertex, so it comes after the choice (which samples the surfaces).
+        let (unit, orient) = orient_faces(&generation.unit, &cond.cloud);
+        let mesh = Mesh::new(generation.mesh.vertices().to_vec(), unit.faces().to_vec())?;
+        Ok(Generation { unit, mesh, orient: Some(orient), choice, ..generation })
     }
 
-    /// One run of [`Model::generate`] with `opts`' own seed.
+    /// One run of [`Model::generate`] with `opts`' own seed, not yet oriented.
     fn generate_once(
         &self,
         cond: &Condition,
@@ -248,7 +257,7 @@ impl Model {
             false => (unit, None),
         };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, choice: None, mesh })
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, orient: None, choice: None, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
@@ -311,6 +320,32 @@ mod tests {
         }
         let report = fitted.fit.expect("a fit report");
         assert!(report.largest_move <= 1.5 * bin * 3f64.sqrt() + 1e-6, "{report:?}");
+    }
+
+    #[test]
+    fn orienting_rewinds_faces_and_moves_nothing() {
+        let m = model();
+        let shape = tssr_mesh::shapes::procedural(7, &Default::default()).mesh;
+        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 3).unwrap();
+        let faces = FaceCount::new(12).unwrap();
+        let raw = SamplerOptions { steps: 3, orient: false, candidates: 1, ..Default::default() };
+        let as_decoded = m.generate(&cond, faces, &raw, |_| {}).unwrap();
+        assert!(as_decoded.orient.is_none());
+        let oriented = m.generate(&cond, faces, &SamplerOptions { orient: true, ..raw }, |_| {}).unwrap();
+        let report = oriented.orient.expect("an orient report");
+        assert_eq!(oriented.tokens, as_decoded.tokens, "orienting happens after sampling");
+        assert_eq!(oriented.unit.vertices(), as_decoded.unit.vertices());
+        assert_eq!(oriented.mesh.vertices(), as_decoded.mesh.vertices());
+        // The same faces, each with its corners in the same cyclic or reversed order.
+        let turned = oriented.unit.faces().iter().zip(as_decoded.unit.faces()).filter(|(a, b)| a != b).count();
+        for (a, b) in oriented.unit.faces().iter().zip(as_decoded.unit.faces()) {
+            assert!(a == b || *a == [b[0], b[2], b[1]], "{a:?} from {b:?}");
+        }
+        assert_eq!(report.faces_turned, turned);
+        let before = tssr_mesh::topology::topology(&as_decoded.unit).misoriented_edges;
+        let after = tssr_mesh::topology::topology(&oriented.mesh).misoriented_edges;
+        assert_eq!((report.misoriented_before, report.misoriented_after), (before, after));
+        assert!(after <= before, "{report:?}");
     }
 
     #[test]

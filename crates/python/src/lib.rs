@@ -157,7 +157,9 @@ fn metrics<'py>(
         })
     })?;
     let d = PyDict::new(py);
-    for (k, v) in [("hd", m.hd), ("cd_l1", m.cd_l1), ("cd_l2", m.cd_l2), ("nc", m.nc), ("f1", m.f1)] {
+    for (k, v) in
+        [("hd", m.hd), ("cd_l1", m.cd_l1), ("cd_l2", m.cd_l2), ("nc", m.nc), ("f1", m.f1), ("facing", m.facing)]
+    {
         d.set_item(k, v)?;
     }
     Ok(d)
@@ -248,6 +250,10 @@ fn _panic_for_tests(message: String) -> PyResult<()> {
 fn _tssr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DEFAULT_MAX_FACES", model::DEFAULT_MAX_FACES)?;
+    // The sampler's integer ranges, for the wrappers' checks (the CLI's bounds).
+    m.add("MAX_STEPS", tssr_model::SamplerOptions::MAX_STEPS)?;
+    m.add("MAX_WELD", tssr_model::SamplerOptions::MAX_WELD)?;
+    m.add("MAX_CANDIDATES", tssr_model::SamplerOptions::MAX_CANDIDATES)?;
     m.add("BUILTIN_NAME", tssr_model::builtin::NAME)?;
     m.add_class::<model::Model>()?;
     m.add_class::<sampler::Options>()?;

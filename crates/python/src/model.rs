@@ -161,6 +161,7 @@ impl Model {
         info.set_item("steps", ran.steps)?;
         info.set_item("non_manifold_dropped", generation.non_manifold_dropped)?;
         info.set_item("vertices_fitted", generation.fit.map(|f| f.vertices_moved))?;
+        info.set_item("faces_turned", generation.orient.map(|o| o.faces_turned))?;
         set_choice(&info, generation.choice.as_ref())?;
         info.set_item("seconds", ran.seconds)?;
         info.set_item("seed", opts.seed)?;
@@ -277,6 +278,7 @@ fn edit_result(py: Python<'_>, ran: Ran<Edit>, seed: u64) -> PyResult<Generated<
     info.set_item("collapsed", edit.collapsed)?;
     info.set_item("non_manifold_dropped", edit.non_manifold_dropped)?;
     info.set_item("vertices_fitted", edit.fit.map(|f| f.vertices_moved))?;
+    info.set_item("faces_turned", edit.orient.map(|o| o.faces_turned))?;
     set_choice(&info, edit.choice.as_ref())?;
     info.set_item("steps", ran.steps)?;
     info.set_item("seconds", ran.seconds)?;

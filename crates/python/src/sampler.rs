@@ -27,7 +27,7 @@ impl Options {
     #[pyo3(signature = (
         *, steps=None, sigma=None, temperature=None, method=String::from("hybrid"), remask_invalid=None,
         face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, fit=None,
-        candidates=None, seed=0
+        orient=None, candidates=None, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -43,6 +43,7 @@ impl Options {
         manifold_weld: Option<bool>,
         manifold: Option<bool>,
         fit: Option<f64>,
+        orient: Option<bool>,
         candidates: Option<usize>,
         seed: u64,
     ) -> PyResult<Self> {
@@ -74,6 +75,7 @@ impl Options {
             manifold_weld: manifold_weld.unwrap_or(d.manifold_weld),
             manifold: manifold.unwrap_or(d.manifold),
             fit: fit.unwrap_or(d.fit),
+            orient: orient.unwrap_or(d.orient),
             candidates: candidates.unwrap_or(d.candidates),
         };
         // The CLI's ranges and messages, named as parameters.

@@ -132,6 +132,20 @@ def test_candidates_keep_the_closest_and_say_so(model, barrel):
         assert np.array_equal(one.metadata["tokens"], md["tokens"]), "candidate 0 is the one-run answer"
 
 
+def test_orient_rewinds_faces_and_moves_no_vertex(model, barrel):
+    kw = dict(seed=4, steps=3, candidates=1)
+    raw = model.generate(barrel, 30, orient=False, **kw)
+    oriented = model.generate(barrel, 30, **kw)  # on by default
+    assert raw.metadata["faces_turned"] is None and oriented.metadata["faces_turned"] >= 0
+    assert np.array_equal(raw.vertices, oriented.vertices)
+    turned = [tuple(a) != tuple(b) for a, b in zip(oriented.faces, raw.faces)]
+    assert sum(turned) == oriented.metadata["faces_turned"]
+    for a, b, t in zip(oriented.faces, raw.faces, turned):
+        assert not t or tuple(a) == (b[0], b[2], b[1])
+    with pytest.raises(TypeError, match="orient"):
+        model.generate(barrel, 30, orient="yes", **kw)
+
+
 def test_the_model_describes_itself(model):
     assert model.name == tssr.BUILTIN_MODEL
     assert model.max_faces == 200

@@ -78,7 +78,7 @@ def test_sample_points_is_the_cli(tmp_path, cabinet, run_cli, fps):
 def test_metrics_are_the_cli(tmp_path, barrel, cabinet, run_cli):
     want = json.loads(run_cli("metrics", barrel, cabinet, "--points", 2000, "--seed", 4, "--json").stdout)
     got = tssr.metrics(barrel, cabinet, points=2000, seed=4)
-    assert got == want and set(got) == {"hd", "cd_l1", "cd_l2", "nc", "f1"}
+    assert got == want and set(got) == {"hd", "cd_l1", "cd_l2", "nc", "f1", "facing"}
     same = tssr.metrics(tssr.read_mesh(barrel), tssr_parts(barrel), points=500)
     assert same["hd"] < 1e-9 and same["f1"] == 1.0
 

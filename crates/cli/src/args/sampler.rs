@@ -62,6 +62,10 @@ pub struct SamplerArgs {
     /// (never flipping a face; 0: off, the vertices stay on the grid).
     #[arg(long, value_name = "BINS", default_value_t = SamplerOptions::default().fit, allow_negative_numbers = true)]
     pub fit: f64,
+    /// After decoding, wind the faces consistently and facing the input points' normals (moves no
+    /// vertex; false: each face as decoded): true or false.
+    #[arg(long, default_value_t = SamplerOptions::default().orient, action = clap::ArgAction::Set)]
+    pub orient: bool,
     /// Sample this many meshes (seeds drawn from --seed) and keep the one closest to the input
     /// points (Chamfer distance); costs as many sampler runs [default: 2; 1 with --method released].
     #[arg(long, value_name = "K", value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
@@ -90,6 +94,7 @@ impl SamplerArgs {
             manifold_weld: self.manifold_weld,
             manifold: self.manifold,
             fit: self.fit,
+            orient: self.orient,
             candidates: self.candidates.unwrap_or(d.candidates),
         };
         // The ranges clap cannot check (σ, τ and the fit are floats), with the flag's name.

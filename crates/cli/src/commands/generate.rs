@@ -157,7 +157,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{}{} \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{}{}{} \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
@@ -178,6 +178,7 @@ pub fn run(a: Args) -> Result<()> {
             ),
             None => String::new(),
         },
+        super::orient_note(generation.orient.as_ref()),
         super::choice_note(generation.choice.as_ref()),
         out.num_vertices(),
         topo.non_manifold_edges,

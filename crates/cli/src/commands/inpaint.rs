@@ -135,7 +135,7 @@ pub(super) fn summarize(input: &Path, out: &Path, edit: &Edit, seconds: f64) {
     let topo = topology(&edit.mesh);
     eprintln!(
         "{} → {}: {} faces kept, {} new of {} asked ({} collapsed when decoded, {} dropped to keep edges \
-         manifold{}{}) in {seconds:.1} s ({} vertices, {} non-manifold edges, {} boundary edges{})",
+         manifold{}{}{}) in {seconds:.1} s ({} vertices, {} non-manifold edges, {} boundary edges{})",
         input.display(),
         out.display(),
         edit.kept_faces,
@@ -147,6 +147,7 @@ pub(super) fn summarize(input: &Path, out: &Path, edit: &Edit, seconds: f64) {
             Some(fit) => format!("; {} new vertices fitted to the input points", fit.vertices_moved),
             None => String::new(),
         },
+        super::orient_note(edit.orient.as_ref()),
         super::choice_note(edit.choice.as_ref()),
         edit.mesh.num_vertices(),
         topo.non_manifold_edges,

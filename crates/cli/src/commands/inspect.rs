@@ -30,6 +30,7 @@ pub fn run(a: Args) -> Result<()> {
     println!("  boundary edges     {}", r.boundary_edges);
     println!("  non-manifold edges {}", r.non_manifold_edges);
     println!("  degenerate faces   {}", r.degenerate_faces);
+    println!("  misoriented edges  {}", r.misoriented_edges);
     println!("  watertight         {}", if r.watertight { "yes" } else { "no" });
     println!("  bounding box       {:.4?} .. {:.4?}", b.min, b.max);
     Ok(())

@@ -37,8 +37,8 @@ pub fn run(a: Args) -> Result<()> {
         return super::print_json(&m);
     }
     println!(
-        "HD {:.5}  CD-L1 {:.5}  CD-L2(x1e3) {:.5}  NC {:.4}  F1@{} {:.4}",
-        m.hd, m.cd_l1, m.cd_l2, m.nc, a.tau, m.f1
+        "HD {:.5}  CD-L1 {:.5}  CD-L2(x1e3) {:.5}  NC {:.4}  F1@{} {:.4}  facing {:.4}",
+        m.hd, m.cd_l1, m.cd_l2, m.nc, a.tau, m.f1, m.facing
     );
     Ok(())
 }

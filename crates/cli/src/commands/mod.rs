@@ -51,6 +51,19 @@ pub fn advance(bar: &indicatif::ProgressBar, r: &tssr_model::StepReport<'_>) {
     bar.set_message(format!("{} re-masked", r.masked));
 }
 
+/// The log's words on orienting the faces ("" when off), e.g. ", 12 faces turned to face the
+/// input points (misoriented edges 30 → 4)".
+pub fn orient_note(orient: Option<&tssr_mesh::orient::OrientReport>) -> String {
+    let Some(o) = orient else { return String::new() };
+    format!(
+        ", {} face{} turned to face the input points (misoriented edges {} → {})",
+        o.faces_turned,
+        if o.faces_turned == 1 { "" } else { "s" },
+        o.misoriented_before,
+        o.misoriented_after
+    )
+}
+
 /// The log's words on which candidate was kept ("" without candidates), e.g. "; kept candidate 3 of
 /// 4 (Chamfer distance to the input 0.0211; the others 0.0234–0.0310)".
 pub fn choice_note(choice: Option<&tssr_model::Choice>) -> String {

@@ -386,7 +386,7 @@ mod tests {
             gt_faces: 4,
             faces_asked: 4,
             faces_out: out.num_faces(),
-            metrics: f1.map(|f1| Metrics { hd: 0.1, cd_l1: 0.05, cd_l2: 1.5, nc: 0.9, f1 }),
+            metrics: f1.map(|f1| Metrics { hd: 0.1, cd_l1: 0.05, cd_l2: 1.5, nc: 0.9, f1, facing: 0.8 }),
             topology: topology(out),
             seconds: 0.25,
             grid_offsets: None,

@@ -14,6 +14,7 @@ pub use region::Region;
 use tssr_mesh::bvh::Bvh;
 use tssr_mesh::fit::{fit_vertices_after, FitOptions, FitReport};
 use tssr_mesh::io::Input;
+use tssr_mesh::orient::{orient_faces_after, OrientReport};
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize_in, Convention, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
@@ -49,6 +50,9 @@ pub struct Edit {
     /// What fitting the new vertices to the input points did (with [`SamplerOptions::fit`]; the
     /// kept vertices never move).
     pub fit: Option<FitReport>,
+    /// What orienting the new faces did (with [`SamplerOptions::orient`]; the kept faces keep their
+    /// winding and count as the new faces' neighbours).
+    pub orient: Option<OrientReport>,
     /// Which candidate was kept (with [`SamplerOptions::candidates`] > 1): the one whose whole mesh,
     /// kept faces and new, is closest to the input points.
     pub choice: Option<Choice>,
@@ -232,7 +236,15 @@ impl Model {
             self.edit_once(cond, kept, cells, new_faces, o, hook)
         };
         let (edit, choice) = best_of(opts, each, &cond.cloud, on_step, once, |e: &Edit| &e.unit)?;
-        Ok(Edit { choice, ..edit })
+        // Orienting moves no vertex, so it comes after the choice (which samples the surfaces); the
+        // kept faces keep their winding.
+        if !opts.orient {
+            return Ok(Edit { choice, ..edit });
+        }
+        let (unit, orient) = orient_faces_after(&edit.unit, &cond.cloud, kept.num_faces());
+        let mesh = Mesh::new(edit.mesh.vertices().to_vec(), unit.faces().to_vec())?;
+        let tokens = tokenize_in(&mesh, edit.frame, Vocab::new(self.config().bins)?).tokens;
+        Ok(Edit { tokens, mesh, unit, orient: Some(orient), choice, ..edit })
     }
 
     /// One run of [`Model::edit`] with `opts`' own seed.
@@ -277,6 +289,7 @@ impl Model {
             collapsed: a.collapsed,
             non_manifold_dropped: a.non_manifold_dropped,
             fit,
+            orient: None,
             choice: None,
         })
     }

@@ -87,6 +87,12 @@ pub struct SamplerOptions {
     /// as off.
     #[serde(default)]
     pub fit: f64,
+    /// After decoding and fitting, make the faces' windings consistent across their edges and turn
+    /// each patch to face along the input points' normals ([`tssr_mesh::orient`]; an addition, off =
+    /// each face wound as decoded). It moves no vertex, so no distance metric changes. Settings
+    /// stored before it existed read as off.
+    #[serde(default)]
+    pub orient: bool,
     /// Sample this many meshes (the first with `seed`, the others with seeds drawn from it) and keep
     /// the one whose surface is closest to the input points (Chamfer distance,
     /// [`tssr_mesh::metrics::chamfer_to_points`], after decoding and fitting): an addition, 1 = one
@@ -145,6 +151,10 @@ impl Default for SamplerOptions {
             // 0.402 / 0.410 → 0.498 / 0.480 / 0.499; 1.5 and 2 bins gained less on the mean, 4 no more
             // (docs/results.md, levers).
             fit: 3.0,
+            // On the stage-9 model's outputs for 64 validation shapes: facing (NC with the sign kept)
+            // 0.456 → 0.637, misoriented edges 1,338 → 758; no distance metric can change (no vertex
+            // moves) (tssr_mesh::orient, docs/results.md).
+            orient: true,
             // The best of 2 candidates at T = 3, on 64 validation shapes over sampler seeds 0 / 1 / 2
             // (stage-8 model): median F1 0.499 / 0.561 / 0.527 (1 candidate, T = 5) → 0.569 / 0.568 /
             // 0.551, at 0.8 s instead of 0.7 s per 100-face mesh on 2 cores (AMD EPYC): the best F1
@@ -619,6 +629,7 @@ mod tests {
                     manifold_weld: false,
                     manifold: false,
                     fit: 0.0,
+                    orient: false,
                     candidates: 1,
                 };
                 let mut seen = Vec::new();

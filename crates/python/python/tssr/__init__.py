@@ -257,6 +257,7 @@ def _options(
     manifold_weld: Any,
     manifold: Any,
     fit: Any,
+    orient: Any,
     candidates: Any,
     remask_invalid: Any,
     face_grammar: Any,
@@ -268,7 +269,7 @@ def _options(
     if not isinstance(method, str):
         raise TypeError(f"method must be a string, got {_describe(method)}")
     return _tssr.SamplerOptions(
-        steps=_opt_int(steps, "steps", 1, 10_000),
+        steps=_opt_int(steps, "steps", 1, _tssr.MAX_STEPS),
         sigma=_opt_float(sigma, "sigma"),
         temperature=_opt_float(temperature, "temperature"),
         method=method,
@@ -276,11 +277,12 @@ def _options(
         face_grammar=_opt_bool(face_grammar, "face_grammar"),
         early_stop=_opt_bool(early_stop, "early_stop"),
         top_k=_int(top_k, "top_k"),
-        weld=_opt_int(weld, "weld", 0, 8),
+        weld=_opt_int(weld, "weld", 0, _tssr.MAX_WELD),
         manifold_weld=_opt_bool(manifold_weld, "manifold_weld"),
         manifold=_opt_bool(manifold, "manifold"),
         fit=_opt_float(fit, "fit"),
-        candidates=_opt_int(candidates, "candidates", 1, 64),
+        orient=_opt_bool(orient, "orient"),
+        candidates=_opt_int(candidates, "candidates", 1, _tssr.MAX_CANDIDATES),
         seed=_int(seed, "seed", 0, _U64_MAX),
     )
 
@@ -424,6 +426,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        orient: Optional[bool] = None,
         candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -456,6 +459,9 @@ class Model:
             fit: after decoding, move each vertex by up to this many bins per axis (0 to 4) so that
                 the faces fit the source's points, never flipping a face; 0 keeps the vertices on
                 the model's grid (default 3; ``metadata["vertices_fitted"]`` says how many moved).
+            orient: after decoding, wind the faces consistently across their edges and facing the
+                source's point normals; moves no vertex (default True; ``metadata["faces_turned"]``
+                says how many faces were turned).
             candidates: sample this many meshes (1 to 64; seeds drawn from ``seed``, the first is
                 ``seed`` itself) and keep the one whose surface is closest to the source's points
                 (Chamfer distance); costs as many runs (default 2; 1 with ``method="released"``).
@@ -484,7 +490,7 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, orient=orient, candidates=candidates,
             remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
@@ -507,6 +513,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        orient: Optional[bool] = None,
         candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -527,7 +534,7 @@ class Model:
                 mesh's own coordinates: every face with a vertex inside it (bounds included).
             faces: or the faces to regenerate: indices into ``mesh``'s faces (from 0; repeats count
                 once). Give exactly one of ``region`` and ``faces``.
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, candidates,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, orient, candidates,
             remask_invalid, face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate` (the
                 seed seeds the sampler and the point sampling, as ``tssr inpaint --seed``).
 
@@ -537,7 +544,8 @@ class Model:
             ``kept_faces``, ``new_faces`` (in the result), ``new_asked`` (K), ``collapsed`` and
             ``non_manifold_dropped`` (new faces dropped: their vertices merged; they would give an
             edge a third face or repeat a face), ``vertices_fitted`` (new vertices moved by ``fit``;
-            the kept ones never move), ``candidate`` and ``candidate_distances`` (as
+            the kept ones never move), ``faces_turned`` (new faces whose winding ``orient`` reversed;
+            the kept ones keep theirs), ``candidate`` and ``candidate_distances`` (as
             :meth:`generate`), ``steps``, ``seconds``, ``seed`` and ``tokens`` (the
             result's tokenization, ``(F, 9) uint32``). The same seed gives the same file as
             ``tssr inpaint --seed``.
@@ -554,7 +562,7 @@ class Model:
         k = _face_count(new_faces, "new_faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, orient=orient, candidates=candidates,
             remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
@@ -579,6 +587,7 @@ class Model:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        orient: Optional[bool] = None,
         candidates: Optional[int] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
@@ -597,7 +606,7 @@ class Model:
             keep: the partial mesh to keep, in the same coordinates as ``source``: a path, a
                 ``(vertices, faces)`` pair, or an object with ``.vertices`` and ``.faces``.
             faces: K, the new faces (the model's limit, :attr:`max_faces`, counts the kept faces too).
-            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, candidates,
+            steps, seed, temperature, sigma, method, up, weld, manifold_weld, manifold, fit, orient, candidates,
             remask_invalid, face_grammar, early_stop, top_k, max_input_faces, progress: as :meth:`generate`
                 (``max_input_faces`` applies to both meshes).
 
@@ -616,7 +625,7 @@ class Model:
         n = _face_count(faces, "faces")
         options = _options(
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
-            manifold_weld=manifold_weld, manifold=manifold, fit=fit, candidates=candidates,
+            manifold_weld=manifold_weld, manifold=manifold, fit=fit, orient=orient, candidates=candidates,
             remask_invalid=remask_invalid,
             face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
         )
@@ -688,7 +697,8 @@ def metrics(
 ) -> Dict[str, float]:
     """Surface metrics of ``pred`` against the ground truth ``gt`` (``tssr metrics``), in the frame
     where gt's bounding box is centred with longest side 2: ``hd`` (Hausdorff), ``cd_l1``, ``cd_l2``
-    (×10³), ``nc`` (normal consistency) and ``f1`` (F1 at ``tau``), over ``points`` samples each."""
+    (×10³), ``nc`` (normal consistency), ``f1`` (F1 at ``tau``) and ``facing`` (NC with the sign
+    kept, −1 to 1: a face turned away from gt's counts against), over ``points`` samples each."""
     pv, pf = _mesh_arrays(pred, "pred")
     gv, gf = _mesh_arrays(gt, "gt")
     return _tssr.metrics(pv, pf, gv, gf, _int(points, "points"), _float(tau, "tau"), _int(seed, "seed", 0, _U64_MAX))

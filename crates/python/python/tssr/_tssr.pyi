@@ -11,6 +11,9 @@ import numpy.typing as npt
 __all__ = [
     "__version__",
     "DEFAULT_MAX_FACES",
+    "MAX_STEPS",
+    "MAX_WELD",
+    "MAX_CANDIDATES",
     "BUILTIN_NAME",
     "Model",
     "SamplerOptions",
@@ -28,6 +31,9 @@ __all__ = [
 ]
 __version__: str
 DEFAULT_MAX_FACES: int
+MAX_STEPS: int
+MAX_WELD: int
+MAX_CANDIDATES: int
 BUILTIN_NAME: str
 
 _F32 = npt.NDArray[np.float32]
@@ -55,6 +61,7 @@ class SamplerOptions:
         manifold_weld: Optional[bool] = None,
         manifold: Optional[bool] = None,
         fit: Optional[float] = None,
+        orient: Optional[bool] = None,
         candidates: Optional[int] = None,
         seed: int = 0,
     ) -> SamplerOptions: ...
