@@ -34,6 +34,7 @@ use crate::bvh::Bvh;
 use crate::geom;
 use crate::mesh::Mesh;
 use crate::pointcloud::PointCloud;
+use crate::topology::topology;
 
 /// λ: what one manifold edge's agreement weighs against one face's vote (votes are in [−1, 1]).
 pub const LAMBDA: f64 = 0.1;
@@ -101,13 +102,13 @@ pub fn orient_faces_after(mesh: &Mesh, cloud: &PointCloud, fixed: usize) -> (Mes
     }
 
     let out: Vec<[u32; 3]> = faces.iter().zip(&turn).map(|(&f, &t)| oriented(f, t)).collect();
+    let result = Mesh::new(mesh.vertices().to_vec(), out).expect("the same faces, their corners reordered");
     let report = OrientReport {
         faces_turned: turn.iter().filter(|&&t| t).count(),
-        misoriented_before: misoriented(faces, &edges),
-        misoriented_after: misoriented(&out, &edges),
+        misoriented_before: topology(mesh).misoriented_edges,
+        misoriented_after: topology(&result).misoriented_edges,
     };
-    let mesh = Mesh::new(mesh.vertices().to_vec(), out).expect("the same faces, their corners reordered");
-    (mesh, report)
+    (result, report)
 }
 
 /// `v_f` of every face as decoded: the mean `n_p · n_f` over the points of `cloud` closest to it
@@ -120,10 +121,11 @@ fn votes(mesh: &Mesh, cloud: &PointCloud) -> Vec<f64> {
             let [a, b, c] = mesh.triangle(f);
             geom::scale(geom::add(geom::add(a, b), c), 1.0 / 3.0)
         };
+        let centroids: Vec<_> = (0..faces).map(centroid).collect();
         let n = faces.max(1) as f64;
-        let middle = (0..faces).fold([0.0; 3], |s, f| geom::add(s, geom::scale(centroid(f), 1.0 / n)));
+        let middle = centroids.iter().fold([0.0; 3], |s, &c| geom::add(s, geom::scale(c, 1.0 / n)));
         return (0..faces)
-            .map(|f| geom::dot(mesh.face_normal(f), geom::normalize(geom::sub(centroid(f), middle))))
+            .map(|f| geom::dot(mesh.face_normal(f), geom::normalize(geom::sub(centroids[f], middle))))
             .collect();
     }
     let bvh = Bvh::new(mesh);
@@ -175,22 +177,11 @@ fn runs(face: [u32; 3], a: u32, b: u32) -> bool {
     (0..3).any(|k| face[k] == a && face[(k + 1) % 3] == b)
 }
 
-/// Manifold edges of `edges` (two faces) that both of `faces` run the same way.
-fn misoriented(faces: &[[u32; 3]], edges: &HashMap<(u32, u32), Vec<u32>>) -> usize {
-    edges
-        .iter()
-        .filter(|(&(a, b), users)| {
-            matches!(users.as_slice(), &[f, g] if runs(faces[f as usize], a, b) == runs(faces[g as usize], a, b))
-        })
-        .count()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::mesh::tetrahedron;
     use crate::pointcloud::sample_points;
-    use crate::topology::topology;
     use proptest::prelude::*;
 
     fn scrambled(mesh: &Mesh, flips: &[bool]) -> Mesh {
