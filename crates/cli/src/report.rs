@@ -1,5 +1,5 @@
 //! An evaluation report directory: per mesh an OBJ and a PNG (input points | output | ground truth),
-//! and for the set `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and
+//! `sheet.png` (the first cases' renders, one view each, on one page), and for the set `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and
 //! `index.html` (sortable tables and every case in 3D, self-contained: [`html`]; it opens from disk,
 //! the PNGs beside it are its fallback). Every file is written atomically.
 
@@ -14,7 +14,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use tssr_mesh::atomic::write_bytes_atomic;
 use tssr_mesh::io::write_mesh;
-use tssr_mesh::render::{render_panels, Item, Panel, RenderOptions};
+use tssr_mesh::render::{render_panels, tile, Image, Item, Panel, RenderOptions};
 use tssr_mesh::Mesh;
 use tssr_model::{ceiling, evaluate, summarize, Case, EvalOptions, Outcome, Row, Summary};
 use tssr_model::{Condition, Model};
@@ -22,6 +22,10 @@ use tssr_model::{Condition, Model};
 pub struct Report {
     dir: PathBuf,
     renders: bool,
+    /// Cases on the contact sheet: the first this many (0: no sheet).
+    sheet: usize,
+    /// Their renders, one row of panels each.
+    sheet_rows: Vec<Image>,
     rows: Vec<Row>,
     /// The quantisation ceiling of each case ([`tssr_model::ceiling`]), beside its row.
     ceiling: Vec<Row>,
@@ -45,11 +49,15 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 impl Report {
-    pub fn new(dir: &Path, renders: bool) -> Result<Report> {
+    /// A report in `dir`: with `renders`, a PNG per case and a contact sheet of the first `sheet`
+    /// cases.
+    pub fn new(dir: &Path, renders: bool, sheet: usize) -> Result<Report> {
         crate::commands::create_dir(dir)?;
         Ok(Report {
             dir: dir.to_path_buf(),
             renders,
+            sheet: if renders { sheet } else { 0 },
+            sheet_rows: Vec::new(),
             rows: Vec::new(),
             ceiling: Vec::new(),
             scenes: Vec::new(),
@@ -84,13 +92,26 @@ impl Report {
         if !generation.mesh.is_empty() {
             write_mesh(&self.dir.join(format!("{}.obj", row.name)), &generation.mesh)?;
         }
+        let reference = condition.frame.mesh_to_unit(&case.mesh)?;
         if self.renders {
             let generated = format!("generated: {}/{} faces", row.faces_out, row.faces_asked);
             let reference = Some((&case.mesh, format!("ground truth: {} faces", case.mesh.num_faces())));
             let png = self.dir.join(format!("{}.png", row.name));
             render_sheet(&condition, &generation.unit, generated, reference, 320, &png)?;
         }
-        let reference = condition.frame.mesh_to_unit(&case.mesh)?;
+        if self.sheet_rows.len() < self.sheet {
+            let f1 = row.metrics.map_or("—".into(), |m| format!("{:.2}", m.f1));
+            let panels = [
+                Panel::new(Item::Points(&condition.cloud), row.name.clone()),
+                Panel::new(
+                    Item::Mesh(&generation.unit),
+                    format!("{}/{} faces, F1 {f1}", row.faces_out, row.faces_asked),
+                ),
+                Panel::new(Item::Mesh(&reference), format!("truth: {}", case.mesh.num_faces())),
+            ];
+            let opts = RenderOptions { width: 240, height: 240, wireframe: true, views: 1, ..Default::default() };
+            self.sheet_rows.push(render_panels(&panels, &opts));
+        }
         self.scenes.push(scene::Scene::new(&condition.cloud, &generation.unit, Some(&reference)));
         self.rows.push(row);
         Ok(self.rows.last().expect("just pushed"))
@@ -117,6 +138,10 @@ impl Report {
             pngs: self.renders,
         });
         write(&self.dir.join("index.html"), page.as_bytes())?;
+        if !self.sheet_rows.is_empty() {
+            let png = self.dir.join("sheet.png");
+            tile(&self.sheet_rows, 2).save_png(&png).with_context(|| format!("{}: cannot write", png.display()))?;
+        }
         Ok((summary, md))
     }
 }
@@ -127,14 +152,14 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 fn csv(rows: &[Row]) -> String {
     let mut s = String::from(
-        "name,gt_faces,faces_asked,faces_out,hd,cd_l1,cd_l2,nc,f1,components,boundary_edges,non_manifold_edges,degenerate_faces,watertight,seconds\n",
+        "name,gt_faces,faces_asked,faces_out,hd,cd_l1,cd_l2,nc,f1,facing,components,boundary_edges,non_manifold_edges,misoriented_edges,degenerate_faces,watertight,seconds\n",
     );
     for r in rows {
         let m = r.metrics.as_ref();
         let t = &r.topology;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3}",
             r.name,
             r.gt_faces,
             r.faces_asked,
@@ -144,9 +169,11 @@ fn csv(rows: &[Row]) -> String {
             m.map_or(String::new(), |m| format!("{:.6}", m.cd_l2)),
             m.map_or(String::new(), |m| format!("{:.6}", m.nc)),
             m.map_or(String::new(), |m| format!("{:.6}", m.f1)),
+            m.map_or(String::new(), |m| format!("{:.6}", m.facing)),
             t.components,
             t.boundary_edges,
             t.non_manifold_edges,
+            t.misoriented_edges,
             t.degenerate_faces,
             t.watertight,
             r.seconds

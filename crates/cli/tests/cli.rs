@@ -202,11 +202,23 @@ fn train_resume_generate_and_eval() {
         s(&rep),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["report.md", "report.csv", "report.json", "index.html"] {
+    for f in ["report.md", "report.csv", "report.json", "index.html", "sheet.png"] {
         assert!(rep.join(f).exists(), "{f} missing");
     }
+    let pngs =
+        std::fs::read_dir(&rep).unwrap().filter(|e| e.as_ref().unwrap().path().extension() == Some("png".as_ref()));
+    assert_eq!(pngs.count(), 3, "a PNG per case and the sheet");
+    // The sheet: both cases side by side, three 240-pixel panels each (PNG's IHDR width).
+    let sheet = std::fs::read(rep.join("sheet.png")).unwrap();
+    assert_eq!(u32::from_be_bytes(sheet[16..20].try_into().unwrap()), 2 * 3 * 240);
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(rep.join("report.json")).unwrap()).unwrap();
     assert_eq!(v["summary"]["meshes"], 2);
+    // The CSV: a header and one row per mesh, every row as wide as the header.
+    let table = std::fs::read_to_string(rep.join("report.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = table.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "{table}");
+    assert!(rows[0].contains(&"facing") && rows[0].contains(&"misoriented_edges"), "{table}");
+    assert!(rows.iter().all(|r| r.len() == rows[0].len()), "{table}");
     // The page: sortable tables, a 3D scene per case (even an empty output has one).
     let page = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(page.contains("<table class=\"sortable\" id=\"mesh-table\""), "no mesh table");

@@ -387,7 +387,11 @@ def test_package_path_with_a_stub():
         assert via_package["tssr"]["backend"] == "package", via_package["tssr"]["backend"]
         import tssr
 
-        assert tssr.calls == [(40, 5, None, 3.0)], tssr.calls
+        assert tssr.calls == [(40, 5, None, 3.0, True)], tssr.calls
+        select_only(barrel)
+        unoriented = check_result(remesh(faces=40, seed=5, orient=False), barrel, asked=40)
+        assert tssr.calls[-1] == (40, 5, None, 3.0, False), tssr.calls
+        assert not unoriented["tssr"]["orient"]  # an int in Blender 3.x, a bool from 4.1
         # A ValueError from the package is a report with its message.
         select_only(barrel)
         remesh_error("tssr: the stub refuses 7 faces", faces=7)
@@ -410,10 +414,10 @@ class Mesh:
 class Model:
     def __init__(self, checkpoint):
         self.checkpoint = checkpoint
-    def generate(self, source, faces, *, steps=None, seed=0, fit=3.0):
+    def generate(self, source, faces, *, steps=None, seed=0, fit=3.0, orient=True):
         if faces == 7:
             raise ValueError("the stub refuses 7 faces")
-        calls.append((faces, seed, steps, fit))
+        calls.append((faces, seed, steps, fit, orient))
         v, f = source
         assert v.dtype == np.float32 and v.shape[1] == 3 and f.dtype == np.uint32, (v.dtype, f.dtype)
         d = tempfile.mkdtemp(dir=%(tmp)r)
@@ -423,7 +427,7 @@ class Model:
                 fh.write("v %%.9g %%.9g %%.9g\\n" %% tuple(p))
             for t in (f + 1).tolist():
                 fh.write("f %%d %%d %%d\\n" %% tuple(t))
-        argv = [%(exe)r, "generate", "--input", inp, "--faces", str(faces), "--seed", str(seed), "--fit", repr(fit), "--out", out]
+        argv = [%(exe)r, "generate", "--input", inp, "--faces", str(faces), "--seed", str(seed), "--fit", repr(fit), "--orient", str(orient).lower(), "--out", out]
         subprocess.run(argv, check=True, capture_output=True)
         vs, fs = [], []
         for line in open(out):
@@ -479,6 +483,24 @@ def test_candidates_reach_the_binary():
     one = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=1)
     one.wait()
     assert "kept candidate" not in one.output(), one.output()
+
+
+def test_orient_reaches_the_binary():
+    """Orient off becomes --orient false (tssr then says nothing about turned faces); on, the
+    default, leaves tssr's default (on), and tssr says how many faces it turned."""
+    backend = sys.modules[MODULE + ".backend"]
+    coords = [0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1]
+    tris = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
+    off = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=1, orient=False)
+    assert off.argv[off.argv.index("--orient") + 1] == "false", off.argv
+    off.wait()
+    assert off.result()[1], off.output()
+    assert "turned to face" not in off.output(), off.output()
+    on = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=1)
+    assert "--orient" not in on.argv, on.argv
+    on.wait()
+    assert on.result()[1], on.output()
+    assert "turned to face the input points" in on.output(), on.output()
 
 
 def test_error_nothing_selected():
@@ -591,6 +613,7 @@ TESTS = [
     test_package_path_with_a_stub,
     test_progress_from_stderr,
     test_candidates_reach_the_binary,
+    test_orient_reaches_the_binary,
     test_error_nothing_selected,
     test_error_bad_checkpoint,
     test_error_too_many_faces,

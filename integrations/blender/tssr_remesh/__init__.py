@@ -13,7 +13,7 @@ import traceback
 from array import array
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from . import backend
 
@@ -130,6 +130,13 @@ def _settings_props(options=frozenset()):
             default=3.0,
             min=0.0,
             max=4.0,
+        ),
+        "orient": BoolProperty(
+            options=set(options),
+            name="Orient",
+            description="After decoding, wind the faces consistently and facing the source's surface "
+            "normals (moves no vertex; off: each face as the model decoded it)",
+            default=True,
         ),
         "candidates": IntProperty(
             options=set(options),
@@ -284,6 +291,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             seed=self.seed,
             steps=self.steps,
             fit=self.fit,
+            orient=self.orient,
             candidates=self.candidates,
             checkpoint=self._checkpoint,
             threads=self._threads,
@@ -310,6 +318,7 @@ class OBJECT_OT_tssr_remesh(bpy.types.Operator):
             "seed": self.seed,
             "steps": self.steps,
             "fit": self.fit,
+            "orient": self.orient,
             "candidates": self.candidates,
             "checkpoint": self._checkpoint,
         }
@@ -455,6 +464,7 @@ def _draw_settings(layout, s):
     layout.prop(s, "seed")
     layout.prop(s, "steps")
     layout.prop(s, "fit")
+    layout.prop(s, "orient")
     layout.prop(s, "candidates")
     layout.prop(s, "checkpoint")
 

@@ -119,7 +119,7 @@ class BinaryJob:
 
     backend = "binary"
 
-    def __init__(self, exe, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0):
+    def __init__(self, exe, coords, tris, faces, seed=0, steps=0, fit=3.0, orient=True, candidates=0, checkpoint="", threads=0):
         self.step = 0
         self.total = 0
         self.started = time.monotonic()
@@ -144,6 +144,8 @@ class BinaryJob:
         if steps > 0:
             argv += ["--steps", str(steps)]
         argv += ["--fit", repr(float(fit))]
+        if not orient:
+            argv += ["--orient", "false"]
         if candidates > 0:
             argv += ["--candidates", str(candidates)]
         if checkpoint:
@@ -326,8 +328,8 @@ def _model(tssr, checkpoint):
 
 
 class PackageJob:
-    """``tssr.load(checkpoint).generate((vertices, faces), N, steps=, seed=, fit=, candidates=)`` in a
-    thread.
+    """``tssr.load(checkpoint).generate((vertices, faces), N, steps=, seed=, fit=, orient=,
+    candidates=)`` in a thread.
 
     The package takes the y-up convention of files, so Blender's z-up coordinates are turned to
     (x, z, −y) on the way in and back on the way out: an exact permutation with a sign, the same
@@ -336,7 +338,7 @@ class PackageJob:
 
     backend = "package"
 
-    def __init__(self, tssr, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0):
+    def __init__(self, tssr, coords, tris, faces, seed=0, steps=0, fit=3.0, orient=True, candidates=0, checkpoint="", threads=0):
         import numpy as np
 
         self.program = "%s (Python package)" % getattr(tssr, "__file__", "tssr")
@@ -350,6 +352,8 @@ class PackageJob:
         f = np.asarray(tris, dtype=np.uint32).reshape(-1, 3)
         y_up = np.ascontiguousarray(np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1))
         kwargs = {"seed": int(seed), "fit": float(fit)}
+        if not orient:
+            kwargs["orient"] = False
         if steps > 0:
             kwargs["steps"] = int(steps)
         if candidates > 0:
@@ -397,17 +401,17 @@ class PackageJob:
         pass
 
 
-def start(backend, binary, coords, tris, faces, seed=0, steps=0, fit=3.0, candidates=0, checkpoint="", threads=0, bundled_dir=None):
+def start(backend, binary, coords, tris, faces, seed=0, steps=0, fit=3.0, orient=True, candidates=0, checkpoint="", threads=0, bundled_dir=None):
     """Start a job with backend 'AUTO' (the package when it imports, else the binary), 'PACKAGE'
     or 'BINARY'; ``binary`` as for find_binary."""
     if backend in ("AUTO", "PACKAGE"):
         tssr = import_package()
         if tssr is not None:
-            return PackageJob(tssr, coords, tris, faces, seed, steps, fit, candidates, checkpoint, threads)
+            return PackageJob(tssr, coords, tris, faces, seed, steps, fit, orient, candidates, checkpoint, threads)
         if backend == "PACKAGE":
             raise TssrError(
                 "the tssr Python package cannot be imported by Blender's Python (%s); install the "
                 "wheel into it, or choose the binary in Preferences > Add-ons > tssr remesh" % sys.executable
             )
     exe = find_binary(binary, bundled_dir)
-    return BinaryJob(exe, coords, tris, faces, seed, steps, fit, candidates, checkpoint, threads)
+    return BinaryJob(exe, coords, tris, faces, seed, steps, fit, orient, candidates, checkpoint, threads)

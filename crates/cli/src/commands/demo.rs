@@ -1,6 +1,6 @@
 //! The main job on built-in data, with no download: the built-in model (`weights/`) generates meshes
 //! for held-out procedural shapes and the example meshes, written as OBJ, side-by-side PNGs
-//! (input points | generated | ground truth) and a metrics table — an `eval` report directory.
+//! (input points | generated | ground truth), all of them on one page (sheet.png) and a metrics table — an `eval` report directory.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -59,12 +59,12 @@ pub fn run(a: Args) -> Result<()> {
         opts.sampler.sigma,
         cases.len()
     );
-    let mut report = Report::new(&a.out, true)?;
+    let mut report = Report::new(&a.out, true, cases.len())?;
     report.evaluate_all(&model, &cases, &opts)?;
     let (_, md) = report.finish("TSSR tiny (built-in)", &opts, "tssr demo: the built-in model on held-out inputs")?;
     println!("{md}");
     println!(
-        "wrote {}/{{*.obj, *.png, report.md, report.json, report.csv, index.html}} in {:.0} s",
+        "wrote {}/{{*.obj, *.png, sheet.png, report.md, report.json, report.csv, index.html}} in {:.0} s",
         a.out.display(),
         start.elapsed().as_secs_f64()
     );

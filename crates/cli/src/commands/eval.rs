@@ -73,9 +73,13 @@ pub struct Args {
     /// Samples per surface for the metrics.
     #[arg(long, default_value_t = 10_000)]
     metric_points: usize,
-    /// Skip the PNG renders.
+    /// Skip the PNG renders (the sheet too).
     #[arg(long)]
     no_renders: bool,
+    /// Also put the first N cases' renders (input points | generated | ground truth, one view
+    /// each) on one page, sheet.png (0: none).
+    #[arg(long, value_name = "N", default_value_t = 16)]
+    sheet: usize,
     /// Name of the method in the tables.
     #[arg(long, default_value = "TSSR (tssr)")]
     label: String,
@@ -142,12 +146,12 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("wrote {}/{{edit.md, edit.csv, edit.json, *.obj, *.png}}", a.out.display());
         return Ok(());
     }
-    let mut report = Report::new(&a.out, !a.no_renders)?;
+    let mut report = Report::new(&a.out, !a.no_renders, a.sheet)?;
     report.evaluate_all(&model, &cases, &opts)?;
     let title = format!("{} on {}{steps}", a.label, a.data);
     let (_, md) = report.finish(&a.label, &opts, &title)?;
     println!("{md}");
-    eprintln!("wrote {}/{{report.md, report.csv, report.json, index.html, *.obj, *.png}}", a.out.display());
+    eprintln!("wrote {}/{{report.md, report.csv, report.json, index.html, *.obj, *.png, sheet.png}}", a.out.display());
     Ok(())
 }
 

@@ -52,7 +52,7 @@ use crate::error::{FileError, MeshError};
 use crate::{Mesh, PointCloud};
 
 pub use plot::{line_chart, Series};
-pub use sheet::{render_item, render_mesh, render_panels, render_points};
+pub use sheet::{render_item, render_mesh, render_panels, render_points, tile};
 
 /// The most views a sheet shows.
 pub const MAX_VIEWS: u32 = 8;

@@ -142,6 +142,26 @@ pub fn render_panels(panels: &[Panel<'_>], opts: &RenderOptions) -> Image {
     sheet
 }
 
+/// Lay images out in a grid of `cols` columns, row by row, each in a cell the size of the largest
+/// (top-left aligned), with separator lines between cells: e.g. a contact sheet of many
+/// [`render_panels`] images. No images give a single blank cell reading "empty"; `cols` is at
+/// least 1.
+pub fn tile(images: &[Image], cols: usize) -> Image {
+    if images.is_empty() {
+        return blank(&RenderOptions::default().sanitized(), "empty");
+    }
+    let cols = cols.clamp(1, images.len());
+    let rows = images.len().div_ceil(cols);
+    let w = images.iter().map(Image::width).max().expect("not empty");
+    let h = images.iter().map(Image::height).max().expect("not empty");
+    let mut sheet = Image::new(cols as u32 * w, rows as u32 * h, BACKGROUND);
+    for (i, img) in images.iter().enumerate() {
+        sheet.blit(img, (i % cols) as u32 * w, (i / cols) as u32 * h);
+    }
+    separators(&mut sheet, (1..cols as u32).map(|c| c * w), (1..rows as u32).map(|r| r * h));
+    sheet
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -395,5 +415,28 @@ mod tests {
         // Several views: one row per view under the caption strip.
         let img = render_panels(&panels[..2], &RenderOptions { views: 3, ..o });
         assert_eq!((img.width(), img.height()), (2 * 96, top + 3 * 80));
+    }
+
+    #[test]
+    fn tile_places_each_image_in_its_cell() {
+        let colour = |i: u8| [10 * i, 200 - 10 * i, 7];
+        // Five images, one smaller than the rest: cells are the largest's size.
+        let images: Vec<Image> = (0..5u8).map(|i| Image::new(if i == 3 { 20 } else { 30 }, 40, colour(i))).collect();
+        let img = tile(&images, 2);
+        assert_eq!((img.width(), img.height()), (60, 120));
+        for i in 0..5u32 {
+            let (x, y) = ((i % 2) * 30, (i / 2) * 40);
+            assert_eq!(img.pixel(x + 5, y + 5), colour(i as u8), "image {i}");
+        }
+        // The smaller image leaves background; the missing sixth cell is background.
+        assert_eq!(img.pixel(30 + 25, 40 + 5), BACKGROUND);
+        assert_eq!(img.pixel(30 + 5, 80 + 5), BACKGROUND);
+        // Separators between columns and rows.
+        assert_eq!(img.pixel(30, 10), SEPARATOR);
+        assert_eq!(img.pixel(10, 40), SEPARATOR);
+        // More columns than images: one row; no images: one blank cell.
+        assert_eq!(tile(&images[..2], 9).width(), 60);
+        assert_eq!(tile(&images[..2], 0).width(), 30);
+        assert!(tile(&[], 4).width() > 0);
     }
 }
