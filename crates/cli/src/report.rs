@@ -1,7 +1,8 @@
 //! An evaluation report directory: per mesh an OBJ and a PNG (input points | output | ground truth),
-//! `sheet.png` (the first cases' renders, one view each, on one page), and for the set `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and
-//! `index.html` (sortable tables and every case in 3D, self-contained: [`html`]; it opens from disk,
-//! the PNGs beside it are its fallback). Every file is written atomically.
+//! `sheet.png` (the first cases' renders, one view each, on one page), and for the set
+//! `report.csv`, `report.json`, `report.md` (laid out like the paper's Table 1) and `index.html`
+//! (sortable tables and every case in 3D, self-contained: [`html`]; it opens from disk, the PNGs
+//! beside it are its fallback). Every file is written atomically.
 
 pub mod edit;
 mod html;
