@@ -292,6 +292,8 @@ fn ar_baseline_trains_generates_and_evaluates() {
         tssr(&["generate", "--checkpoint", s(&ckpt), "--input", s(&tetra_obj(d)), "--faces", "5", "--out", s(&out)]);
     let e = stderr(&o);
     assert!(o.status.success() || e.contains("collapsed"), "{e}");
+    // With the face grammar (the default) the AR decoder writes exactly the asked faces.
+    assert!(!o.status.success() || e.contains(": 5 faces generated"), "{e}");
     if !cfg!(feature = "cuda") {
         let refused = d.join("cuda.obj");
         let o = tssr(&[

@@ -5,7 +5,7 @@
 use candle_core::Device;
 use candle_nn::VarBuilder;
 use rand_chacha::ChaCha8Rng;
-use tssr_mesh::tokenizer::{FaceCount, TokenSeq};
+use tssr_mesh::tokenizer::{FaceCount, FaceGrammar, TokenSeq};
 use tssr_mesh::PointCloud;
 
 use crate::ar::decode::ArOptions;
@@ -119,12 +119,15 @@ impl Network {
             )),
             Network::Ar(net) => {
                 let points = cloud_tensor(self.config(), cloud, net.device())?;
+                // With the face grammar the AR decoder writes exactly N valid faces ([EOS] masked
+                // until then); without, it stops at [EOS] or N.
                 let ar = ArOptions {
                     max_faces: faces.get(),
-                    min_faces: 0,
+                    min_faces: if opts.face_grammar { faces.get() } else { 0 },
                     temperature: opts.temperature,
                     top_k: opts.top_k,
                     seed: opts.seed,
+                    grammar: opts.face_grammar.then(|| FaceGrammar::new(opts.weld)),
                 };
                 let tokens = crate::ar::decode::decode(net, &points, &ar, |_| {})?;
                 on_step(&StepReport { step: 0, steps: 1, tokens: tokens.as_slice(), masked: 0 });

@@ -39,7 +39,9 @@ pub struct SamplerArgs {
     #[arg(long, default_value_t = SamplerOptions::default().edge_rule, action = clap::ArgAction::Set)]
     pub edge_rule: bool,
     /// Commit whole faces the face grammar accepts (hybrid; an addition to Algorithm 2): each face
-    /// of the refiner's answer that breaks it becomes the likeliest face that does: true or false.
+    /// of the refiner's answer that breaks it becomes the likeliest face that does. The AR baseline
+    /// then writes exactly N faces that obey it, in sorted order, each edge on at most two: true or
+    /// false.
     #[arg(long, default_value_t = SamplerOptions::default().face_grammar, action = clap::ArgAction::Set)]
     pub face_grammar: bool,
     /// Stop after a step that re-masks nothing (hybrid), before --steps: true or false.

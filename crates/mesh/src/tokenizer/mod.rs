@@ -11,6 +11,7 @@ pub mod frame;
 pub mod grammar;
 pub mod released;
 pub mod seq;
+pub mod sequence_grammar;
 pub mod text;
 pub mod vocab;
 
@@ -20,4 +21,5 @@ pub use frame::{Frame, Normalization, UpAxis};
 pub use grammar::{collinear, FaceGrammar};
 pub use released::{ReleasedTokenizer, ReleasedVocab, TriangleSoup};
 pub use seq::{FaceCount, SharedVertexGroups, TokenPos, TokenSeq, TOKENS_PER_FACE};
+pub use sequence_grammar::SequenceGrammar;
 pub use vocab::{Rounding, Vocab};

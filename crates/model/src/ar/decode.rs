@@ -1,11 +1,13 @@
 //! AR sampling with a KV cache: one token per step, each step's keys and values appended to
 //! per-layer buffers allocated once, the point latents' keys and values computed once per mesh.
-//! Stops at [EOS] (only accepted at a face boundary) or at the face limit.
+//! Stops at [EOS] (only accepted at a face boundary) or at the face limit. With the face grammar
+//! (an addition, as in the TSSR sampler), each step's logits are masked to the bins that
+//! [`SequenceGrammar`] allows, and a face that reaches a dead end is sampled again from its start.
 
 use candle_core::{DType, Device, Module, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tssr_mesh::tokenizer::{TokenSeq, Vocab, TOKENS_PER_FACE};
+use tssr_mesh::tokenizer::{FaceGrammar, SequenceGrammar, TokenSeq, Vocab, TOKENS_PER_FACE};
 
 use super::network::{ArBlock, ArNet};
 use crate::error::{ModelError, Result};
@@ -25,7 +27,14 @@ pub struct ArOptions {
     pub top_k: usize,
     /// Seed of the sampler's draws.
     pub seed: u64,
+    /// Mask the logits to the tokens that keep the sequence valid (faces that obey the grammar, in
+    /// sorted order, no vertex set twice, at most two faces per edge); `None`: the logits as they are.
+    pub grammar: Option<FaceGrammar>,
 }
+
+/// Times one face may be sampled again from its start after a dead end before decoding stops
+/// there (with fewer faces than asked).
+pub const MAX_RESTARTS: usize = 16;
 
 /// One layer's cache: self-attention keys and values `[1, H, capacity, hd]` (the first `len`
 /// positions filled) and the point latents' keys and values.
@@ -79,7 +88,8 @@ fn pick(row: &[f32], temperature: f64, top_k: usize, rng: &mut ChaCha8Rng) -> u3
 }
 
 /// Sample a mesh for the point cloud `points` `[1, P, 6]`: coordinate tokens, a whole number of
-/// faces (a face cut off by the limit is never returned). `on_face` sees the face count as it grows.
+/// faces (a face cut off by the limit, or one still at a dead end after [`MAX_RESTARTS`] restarts,
+/// is never returned). `on_face` sees the face count as it grows.
 pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl FnMut(usize)) -> Result<TokenSeq> {
     let cfg = net.config();
     if opts.max_faces == 0 || opts.max_faces > cfg.max_faces || opts.min_faces > opts.max_faces {
@@ -113,8 +123,12 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
         .collect::<Result<Vec<_>>>()?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut tokens: Vec<u32> = Vec::with_capacity(capacity - 1);
+    let mut grammar = opts.grammar.map(|g| SequenceGrammar::new(g, cfg.bins));
+    let mut allowed = vec![false; cfg.bins as usize];
+    let mut restarts = 0;
     let mut input = vocab.bos();
-    for pos in 0..capacity - 1 {
+    let mut pos = 0;
+    while pos < capacity - 1 {
         let mut x = net.embed(&Tensor::new(&[[input]], &device)?, pos)?; // [1, 1, d]
         for (b, cache) in net.blocks.iter().zip(&caches) {
             x = b.step(&x, pos, &rope, cache)?;
@@ -126,15 +140,43 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
         if pos % TOKENS_PER_FACE != 0 || faces < opts.min_faces.max(1) {
             row[eos as usize] = f32::NEG_INFINITY;
         }
+        if let Some(g) = &mut grammar {
+            if g.allowed(&mut allowed) == 0 && !row[eos as usize].is_finite() {
+                // A dead end: sample the face again from its start (the cache past it is
+                // rewritten), unless no face fits after the last one at all.
+                restarts += 1;
+                if restarts > MAX_RESTARTS || g.face_tokens() == 0 {
+                    break;
+                }
+                g.restart_face();
+                pos = g.faces() * TOKENS_PER_FACE;
+                tokens.truncate(pos);
+                input = tokens.last().copied().unwrap_or(vocab.bos());
+                continue;
+            }
+            for (l, &ok) in row.iter_mut().zip(&allowed) {
+                if !ok {
+                    *l = f32::NEG_INFINITY;
+                }
+            }
+        }
         let next = pick(&row, opts.temperature, opts.top_k, &mut rng);
         if next == eos {
             break;
+        }
+        if let Some(g) = &mut grammar {
+            let pushed = g.push(next);
+            debug_assert!(pushed, "a masked bin was picked");
+            if g.face_tokens() == 0 {
+                restarts = 0;
+            }
         }
         tokens.push(next);
         if tokens.len().is_multiple_of(TOKENS_PER_FACE) {
             on_face(tokens.len() / TOKENS_PER_FACE);
         }
         input = next;
+        pos += 1;
     }
     tokens.truncate(tokens.len() / TOKENS_PER_FACE * TOKENS_PER_FACE);
     Ok(TokenSeq::new(tokens)?)
@@ -157,7 +199,7 @@ mod tests {
         let net = net();
         let cfg = net.config().clone();
         let points = Tensor::randn(0f32, 1.0, (1, cfg.points, 6), &Device::Cpu).unwrap();
-        let opts = ArOptions { max_faces: 4, min_faces: 4, temperature: 1.0, top_k: 0, seed: 3 };
+        let opts = ArOptions { max_faces: 4, min_faces: 4, temperature: 1.0, top_k: 0, seed: 3, grammar: None };
         let toks = decode(&net, &points, &opts, |_| {}).unwrap();
         assert_eq!(toks.len(), 36, "min = max faces: exactly 4 faces");
         // Recompute the logits of every step with the full causal pass; each sampled token must be
@@ -185,7 +227,7 @@ mod tests {
         let net = net();
         let points = Tensor::randn(0f32, 1.0, (1, net.config().points, 6), &Device::Cpu).unwrap();
         let mut faces = Vec::new();
-        let opts = ArOptions { max_faces: 3, min_faces: 0, temperature: 1.0, top_k: 5, seed: 1 };
+        let opts = ArOptions { max_faces: 3, min_faces: 0, temperature: 1.0, top_k: 5, seed: 1, grammar: None };
         let t = decode(&net, &points, &opts, |f| faces.push(f)).unwrap();
         assert!(t.len() % 9 == 0 && t.len() <= 27);
         assert_eq!(faces, (1..=t.len() / 9).collect::<Vec<_>>());
@@ -198,6 +240,33 @@ mod tests {
         ] {
             assert!(decode(&net, &points, &bad, |_| {}).is_err(), "{bad:?}");
         }
+    }
+
+    /// With the grammar every face is valid and in order, and min = max faces gives exactly that
+    /// many, sampled or greedy; the untrained network alone breaks the rules.
+    #[test]
+    fn the_grammar_gives_valid_faces_in_order() {
+        let net = net();
+        let bins = net.config().bins;
+        let points = Tensor::randn(0f32, 1.0, (1, net.config().points, 6), &Device::Cpu).unwrap();
+        let grammar = FaceGrammar::new(1);
+        let valid = |t: &TokenSeq| {
+            let mut g = SequenceGrammar::new(grammar, bins);
+            t.as_slice().iter().all(|&x| g.push(x))
+        };
+        let mut broken = 0;
+        for seed in 0..4 {
+            let opts =
+                ArOptions { max_faces: 6, min_faces: 6, temperature: 1.0, top_k: 0, seed, grammar: Some(grammar) };
+            for opts in [opts, ArOptions { temperature: 0.0, ..opts }] {
+                let t = decode(&net, &points, &opts, |_| {}).unwrap();
+                assert_eq!(t.len(), 6 * TOKENS_PER_FACE, "{opts:?}");
+                assert!(valid(&t), "{opts:?}: {:?}", t.as_slice());
+                broken +=
+                    !valid(&decode(&net, &points, &ArOptions { grammar: None, ..opts }, |_| {}).unwrap()) as usize;
+            }
+        }
+        assert!(broken > 0, "without the grammar the random network should break a rule somewhere");
     }
 
     #[test]

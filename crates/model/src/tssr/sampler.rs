@@ -54,7 +54,9 @@ pub struct SamplerOptions {
     /// Hybrid: the refiner's answer z commits whole faces that the face grammar accepts
     /// ([`FaceGrammar`] with `weld`): a face of z the grammar refuses becomes the most likely
     /// accepted face under the refiner's logits (searched over each token's likeliest bins); a face
-    /// with none there is left to `remask_invalid`. An addition to Algorithm 2 (off = exact).
+    /// with none there is left to `remask_invalid`. An addition to Algorithm 2 (off = exact). The AR
+    /// baseline reads it too: its logits masked by [`tssr_mesh::tokenizer::SequenceGrammar`], and
+    /// exactly N faces.
     pub face_grammar: bool,
     /// Hybrid, with `remask_invalid`: the edge rule between faces. The faces of z are taken in order
     /// of confidence (mean φ of their tokens, most confident first); a face that would give an edge

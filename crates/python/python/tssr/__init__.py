@@ -468,7 +468,8 @@ class Model:
                 ``metadata["candidate"]`` says which was kept (from 0),
                 ``metadata["candidate_distances"]`` each one's distance.
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
-                (default True each; see ``tssr generate --help``).
+                (default True each; see ``tssr generate --help``). With an AR checkpoint
+                ``face_grammar`` masks its logits to valid faces and makes it write exactly N.
             top_k: the AR baseline only: sample among the k likeliest tokens (0: all).
             max_input_faces: refuse input meshes with more faces.
             progress: called as ``progress(step, steps)`` after each sampler step (step from 1);

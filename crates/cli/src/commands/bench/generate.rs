@@ -80,7 +80,7 @@ pub fn run(a: Args) -> Result<()> {
             None
         } else {
             // Exactly N faces ([EOS] masked until then), so both write the same number of tokens.
-            let ar_opts = ArOptions { max_faces: n, min_faces: n, temperature: 1.0, top_k: 0, seed: 0 };
+            let ar_opts = ArOptions { max_faces: n, min_faces: n, temperature: 1.0, top_k: 0, seed: 0, grammar: None };
             Some(median_s(a.repeats, || {
                 ar_decode(&ar, &points, &ar_opts, |_| {})?;
                 Ok(())
