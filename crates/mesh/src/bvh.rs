@@ -95,31 +95,42 @@ impl Bvh {
     }
 
     /// Every face within `tolerance` of the closest distance to `p` (the closest face and those
-    /// tied with it, e.g. coincident faces), into `faces`; the closest distance, `None` for an
-    /// empty mesh.
+    /// tied with it, e.g. coincident faces), into `faces` in face order; the closest distance,
+    /// `None` for an empty mesh. One traversal: the faces within `tolerance` of the closest so far
+    /// are kept as candidates and checked against the final closest distance at the end.
     pub fn closest_faces(&self, p: V3, tolerance: f64, faces: &mut Vec<usize>) -> Option<f64> {
         faces.clear();
-        let nearest = self.closest(p)?;
-        let reach = nearest.distance + tolerance;
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = f64::INFINITY;
+        let mut candidates: Vec<(usize, f64)> = Vec::new();
         let mut stack: Vec<u32> = vec![0];
         while let Some(n) = stack.pop() {
             let node = self.nodes[n as usize];
+            let reach = best + tolerance;
             if node.bounds.dist2(p) > reach * reach {
                 continue;
             }
             if node.count == 0 {
-                stack.extend([node.first, node.first + 1]);
+                // The nearer child is visited first (pushed last), so the closest is found early.
+                let (l, r) = (node.first, node.first + 1);
+                let near_left = self.nodes[l as usize].bounds.dist2(p) < self.nodes[r as usize].bounds.dist2(p);
+                stack.extend(if near_left { [r, l] } else { [l, r] });
                 continue;
             }
             for i in node.first..node.first + node.count {
                 let [a, b, c] = self.tris[i as usize];
-                if geom::norm(geom::sub(closest_point_on_triangle(p, a, b, c), p)) <= reach {
-                    faces.push(self.faces[i as usize] as usize);
+                let d = geom::norm(geom::sub(closest_point_on_triangle(p, a, b, c), p));
+                best = best.min(d);
+                if d <= best + tolerance {
+                    candidates.push((self.faces[i as usize] as usize, d));
                 }
             }
         }
+        faces.extend(candidates.iter().filter(|&&(_, d)| d <= best + tolerance).map(|&(f, _)| f));
         faces.sort_unstable();
-        Some(nearest.distance)
+        Some(best)
     }
 }
 
@@ -240,14 +251,23 @@ mod tests {
         for _ in 0..200 {
             let p = [rng.random_range(-0.5..1.5), rng.random_range(-0.5..1.5), rng.random_range(-0.5..1.5)];
             let got = bvh.closest(p).unwrap();
-            let brute = (0..mesh.num_faces())
+            let dist: Vec<f64> = (0..mesh.num_faces())
                 .map(|f| {
                     let [a, b, c] = mesh.triangle(f);
                     geom::norm(geom::sub(closest_point_on_triangle(p, a, b, c), p))
                 })
-                .fold(f64::INFINITY, f64::min);
+                .collect();
+            let brute = dist.iter().copied().fold(f64::INFINITY, f64::min);
             assert!((got.distance - brute).abs() < 1e-12, "{} vs {brute}", got.distance);
+            // The faces within a tolerance of the closest: exactly the brute-force set.
+            for tolerance in [0.0, 0.02, 0.1] {
+                let mut faces = Vec::new();
+                assert_eq!(bvh.closest_faces(p, tolerance, &mut faces), Some(brute));
+                let want: Vec<usize> = (0..dist.len()).filter(|&f| dist[f] <= brute + tolerance).collect();
+                assert_eq!(faces, want, "tolerance {tolerance}");
+            }
         }
         assert!(Bvh::new(&Mesh::empty()).closest([0.; 3]).is_none());
+        assert!(Bvh::new(&Mesh::empty()).closest_faces([0.; 3], 0.1, &mut Vec::new()).is_none());
     }
 }
