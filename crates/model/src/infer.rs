@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::fit::{fit_vertices, FitOptions, FitReport};
 use tssr_mesh::io::Input;
-use tssr_mesh::orient::{orient_faces, OrientReport};
+use tssr_mesh::orient::{orient_faces_after, OrientReport};
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::topology::keep_manifold_edges;
@@ -229,8 +229,7 @@ impl Model {
             return Ok(Generation { choice, ..generation });
         }
         // Orienting moves no vertex, so it comes after the choice (which samples the surfaces).
-        let (unit, orient) = orient_faces(&generation.unit, &cond.cloud);
-        let mesh = Mesh::new(generation.mesh.vertices().to_vec(), unit.faces().to_vec())?;
+        let (unit, mesh, orient) = orient_after_choice(&generation.unit, &generation.mesh, &cond.cloud, 0)?;
         Ok(Generation { unit, mesh, orient: Some(orient), choice, ..generation })
     }
 
@@ -265,6 +264,19 @@ impl Model {
         let vocab = Vocab::new(self.config().bins).expect("a loaded config has a valid vocabulary");
         detokenize(tokens, vocab, &opts)
     }
+}
+
+/// The faces of `unit` after the first `fixed` wound to face `cloud` ([`orient_faces_after`]), and
+/// `mesh` (the same mesh in the input's frame) with the same faces: orienting moves no vertex.
+pub(crate) fn orient_after_choice(
+    unit: &Mesh,
+    mesh: &Mesh,
+    cloud: &PointCloud,
+    fixed: usize,
+) -> Result<(Mesh, Mesh, OrientReport)> {
+    let (unit, report) = orient_faces_after(unit, cloud, fixed);
+    let mesh = Mesh::new(mesh.vertices().to_vec(), unit.faces().to_vec())?;
+    Ok((unit, mesh, report))
 }
 
 #[cfg(test)]
@@ -302,11 +314,16 @@ mod tests {
         assert!(ob.max.iter().all(|&c| c <= 0.5 + 1e-6));
     }
 
+    /// The condition of procedural shape `shape` (z up), its points drawn with `seed`.
+    fn procedural_condition(m: &Model, shape: u64, seed: u64) -> Condition {
+        let mesh = tssr_mesh::shapes::procedural(shape, &Default::default()).mesh;
+        Condition::from_mesh(&mesh, UpAxis::Z, m.config().points, seed).unwrap()
+    }
+
     #[test]
     fn fitting_moves_vertices_within_the_shift_and_keeps_the_faces() {
         let m = model();
-        let shape = tssr_mesh::shapes::procedural(5, &Default::default()).mesh;
-        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
+        let cond = procedural_condition(&m, 5, 2);
         let faces = FaceCount::new(12).unwrap();
         let grid = SamplerOptions { steps: 3, weld: 0, fit: 0.0, candidates: 1, ..Default::default() };
         let on_grid = m.generate(&cond, faces, &grid, |_| {}).unwrap();
@@ -325,8 +342,7 @@ mod tests {
     #[test]
     fn orienting_rewinds_faces_and_moves_nothing() {
         let m = model();
-        let shape = tssr_mesh::shapes::procedural(7, &Default::default()).mesh;
-        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 3).unwrap();
+        let cond = procedural_condition(&m, 7, 3);
         let faces = FaceCount::new(12).unwrap();
         let raw = SamplerOptions { steps: 3, orient: false, candidates: 1, ..Default::default() };
         let as_decoded = m.generate(&cond, faces, &raw, |_| {}).unwrap();
@@ -351,8 +367,7 @@ mod tests {
     #[test]
     fn candidates_keep_the_run_closest_to_the_input() {
         let m = model();
-        let shape = tssr_mesh::shapes::procedural(6, &Default::default()).mesh;
-        let cond = Condition::from_mesh(&shape, UpAxis::Z, m.config().points, 2).unwrap();
+        let cond = procedural_condition(&m, 6, 2);
         let faces = FaceCount::new(10).unwrap();
         let one = SamplerOptions { steps: 2, seed: 5, candidates: 1, ..Default::default() };
         let four = SamplerOptions { candidates: 4, ..one };

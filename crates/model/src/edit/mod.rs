@@ -14,14 +14,14 @@ pub use region::Region;
 use tssr_mesh::bvh::Bvh;
 use tssr_mesh::fit::{fit_vertices_after, FitOptions, FitReport};
 use tssr_mesh::io::Input;
-use tssr_mesh::orient::{orient_faces_after, OrientReport};
+use tssr_mesh::orient::OrientReport;
 use tssr_mesh::pointcloud::sample_points;
 use tssr_mesh::tokenizer::{tokenize_in, Convention, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::{geom, Mesh, PointCloud};
 
 use crate::candidates::{best_of, Choice};
 use crate::error::{ModelError, Result};
-use crate::infer::{Condition, Model};
+use crate::infer::{orient_after_choice, Condition, Model};
 use crate::tssr::canvas::{Canvas, FaceTokens};
 use crate::tssr::sampler::{SamplerOptions, StepReport};
 
@@ -241,8 +241,7 @@ impl Model {
         if !opts.orient {
             return Ok(Edit { choice, ..edit });
         }
-        let (unit, orient) = orient_faces_after(&edit.unit, &cond.cloud, kept.num_faces());
-        let mesh = Mesh::new(edit.mesh.vertices().to_vec(), unit.faces().to_vec())?;
+        let (unit, mesh, orient) = orient_after_choice(&edit.unit, &edit.mesh, &cond.cloud, kept.num_faces())?;
         let tokens = tokenize_in(&mesh, edit.frame, Vocab::new(self.config().bins)?).tokens;
         Ok(Edit { tokens, mesh, unit, orient: Some(orient), choice, ..edit })
     }

@@ -89,10 +89,10 @@ pub struct SamplerOptions {
     /// as off.
     #[serde(default)]
     pub fit: f64,
-    /// After decoding and fitting, make the faces' windings consistent across their edges and turn
-    /// each patch to face along the input points' normals ([`tssr_mesh::orient`]; an addition, off =
-    /// each face wound as decoded). It moves no vertex, so no distance metric changes. Settings
-    /// stored before it existed read as off.
+    /// After decoding, fitting and the candidate choice, wind each face to face the input points'
+    /// normals, and consistently with its neighbours where the points say little
+    /// ([`tssr_mesh::orient`]; an addition, off = each face wound as decoded). It moves no vertex,
+    /// so no distance metric changes. Settings stored before it existed read as off.
     #[serde(default)]
     pub orient: bool,
     /// Sample this many meshes (the first with `seed`, the others with seeds drawn from it) and keep
