@@ -93,7 +93,8 @@ pub fn line_chart(series: &[Series], title: &str, x_label: &str, width: u32, hei
     img.fill_rect(left, top, 1, ph as u32, AXIS);
     img.fill_rect(left, top + ph, pw as u32, 1, AXIS);
     draw_text(&mut img, left + pw / 2 - text_width(x_label, scale) as i64 / 2, top + ph + th + 8, scale, AXIS, x_label);
-    let mut legend_x = left + 140.min(pw / 3);
+    // The legend follows the title on its line, never over it.
+    let mut legend_x = left + text_width(title, scale) as i64 + 24;
     for s in series {
         let mut prev: Option<(f64, f64)> = None;
         for &(x, y) in s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0) {
@@ -121,11 +122,15 @@ mod tests {
             colour: [200, 0, 0],
             points: (1..100).map(|i| (i as f64, 10.0 / i as f64)).collect(),
         };
-        let img = line_chart(&[s], "training", "step", 400, 240);
+        let img = line_chart(&[s], "training losses (EMA 0.05)", "step", 400, 240);
         let red =
             |x0: u32, x1: u32, y0: u32, y1: u32| (x0..x1).any(|x| (y0..y1).any(|y| img.pixel(x, y) == [200, 0, 0]));
         assert!(red(54, 120, 20, 120), "the start is high on the left");
         assert!(red(300, 390, 120, 220), "the end is low on the right");
+        // The legend's first swatch starts after the title's last column of ink.
+        let title_end = (0..400u32).rev().find(|&x| (0..20).any(|y| img.pixel(x, y) == AXIS)).unwrap();
+        let swatch = (0..400u32).find(|&x| (0..20).any(|y| img.pixel(x, y) == [200, 0, 0])).unwrap();
+        assert!(swatch > title_end, "legend at {swatch} overlaps the title ending at {title_end}");
         let empty = line_chart(&[], "t", "step", 200, 100);
         assert_eq!(empty.width(), 200);
     }
