@@ -459,6 +459,9 @@ fn the_released_folder_is_a_checkpoint_and_imports() {
             method,
             "--steps",
             "3",
+            // All three steps run: at the default σ the hybrid sampler may stop early (nothing unsure).
+            "--early-stop",
+            "false",
             "--candidates",
             "1",
             "--out",

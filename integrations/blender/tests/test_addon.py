@@ -464,22 +464,22 @@ def test_progress_from_stderr():
 
 def test_candidates_reach_the_binary():
     """The Candidates setting becomes --candidates: tssr runs K × T steps and says which it kept;
-    0 leaves tssr's default (2)."""
+    0 leaves tssr's default (3)."""
     backend = sys.modules[MODULE + ".backend"]
     coords = [0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1]
     tris = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
-    job = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=3)
-    assert job.argv[job.argv.index("--candidates") + 1] == "3", job.argv
+    job = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=2)
+    assert job.argv[job.argv.index("--candidates") + 1] == "2", job.argv
     job.wait()
     vertices, faces = job.result()
     assert faces and vertices
-    assert "kept candidate" in job.output() and "of 3" in job.output(), job.output()
+    assert "kept candidate" in job.output() and "of 2" in job.output(), job.output()
     if os.name == "posix":
-        assert job.total == 6, (job.total, job.output())
+        assert job.total == 4, (job.total, job.output())
     default = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2)
     assert "--candidates" not in default.argv, default.argv
     default.wait()
-    assert "of 2" in default.output(), default.output()
+    assert "of 3" in default.output(), default.output()
     one = backend.start("BINARY", TSSR, coords, tris, 30, seed=1, steps=2, candidates=1)
     one.wait()
     assert "kept candidate" not in one.output(), one.output()

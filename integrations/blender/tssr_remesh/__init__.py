@@ -142,7 +142,7 @@ def _settings_props(options=frozenset()):
             options=set(options),
             name="Candidates",
             description="Generate this many meshes and keep the one closest to the source's surface "
-            "(each costs a run; 0: tssr's default, 2)",
+            "(each costs a run; 0: tssr's default, 3)",
             default=0,
             min=0,
             max=64,

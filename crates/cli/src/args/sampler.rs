@@ -69,7 +69,7 @@ pub struct SamplerArgs {
     #[arg(long, default_value_t = SamplerOptions::default().orient, action = clap::ArgAction::Set)]
     pub orient: bool,
     /// Sample this many meshes (seeds drawn from --seed) and keep the one closest to the input
-    /// points (Chamfer distance); costs as many sampler runs [default: 2; 1 with --method released].
+    /// points (Chamfer distance); costs as many sampler runs [default: 3; 1 with --method released].
     #[arg(long, value_name = "K", value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
     pub candidates: Option<usize>,
 }

@@ -126,11 +126,14 @@ impl Default for SamplerOptions {
         // 12–200 faces: median F1 0.170 → 0.216, faces out / asked 0.49 → 0.75 (docs/results.md).
         SamplerOptions {
             method: Method::Hybrid,
-            // T = 3 with 2 candidates (below): on the stage-7 model T = 3 / 5 / 8 / 12 alone were within
+            // T = 3 with 3 candidates (below): on the stage-7 model T = 3 / 5 / 8 / 12 alone were within
             // seed noise (mean of three seeds' median F1 0.498 / 0.505 / 0.502 / 0.495), and 3 steps
             // make room for more candidates (weights/README.md, sampler settings).
             steps: 3,
-            sigma: 0.5,
+            // σ = 0.2, re-tuned on the stage-11 model, 128 validation shapes, seeds 0 / 1 / 2 (2
+            // candidates, T = 3): mean of the median F1 0.578 (σ 0.5) → 0.598 (0.3) → 0.603 (0.2) →
+            // 0.591 (0.1); σ 0.3 and 0.7 had been within seed noise on the stage-7 model.
+            sigma: 0.2,
             temperature: 1.0,
             remask_invalid: true,
             face_grammar: true,
@@ -157,12 +160,12 @@ impl Default for SamplerOptions {
             // 0.456 → 0.637, misoriented edges 1,338 → 758; no distance metric can change (no vertex
             // moves) (tssr_mesh::orient, docs/results.md).
             orient: true,
-            // The best of 2 candidates at T = 3, on 64 validation shapes over sampler seeds 0 / 1 / 2
-            // (stage-8 model): median F1 0.499 / 0.561 / 0.527 (1 candidate, T = 5) → 0.569 / 0.568 /
-            // 0.551, at 0.8 s instead of 0.7 s per 100-face mesh on 2 cores (AMD EPYC): the best F1
-            // within the ≤ 1 s aim. 4 candidates at T = 3: 0.584 / 0.587 / 0.586 at 1.7 s
-            // (weights/README.md, sampler settings).
-            candidates: 2,
+            // The best of 3 candidates at T = 3 and σ = 0.2, on 128 validation shapes over sampler
+            // seeds 0 / 1 / 2 (stage-11 model): median F1 0.582 / 0.569 / 0.584 (2 candidates, σ 0.5,
+            // the defaults before) → 0.624 / 0.616 / 0.628, at 0.8 s instead of 0.6 s per 100-face mesh
+            // on 2 cores (AMD EPYC): the best F1 within the ≤ 1 s aim; 2 candidates at σ 0.2 gave
+            // 0.616 / 0.602 / 0.591 (weights/README.md, sampler settings).
+            candidates: 3,
         }
     }
 }

@@ -448,7 +448,7 @@ class Model:
             seed: seeds the point sampling and the sampler: the same seed, the same mesh (and the
                 same file as ``tssr generate --seed``).
             temperature: τ; 0 is greedy, above 0 samples from softmax(logits/τ) (default 1).
-            sigma: σ; re-mask the refiner's tokens whose confidence is below it (default 0.5).
+            sigma: σ; re-mask the refiner's tokens whose confidence is below it (default 0.2).
             method: ``"hybrid"`` (Algorithm 2), ``"mask-only"`` (the sculptor alone) or
                 ``"released"`` (the authors' released sampler).
             up: the source's up axis, ``"y"`` or ``"z"`` (the output keeps it).
@@ -464,7 +464,7 @@ class Model:
                 says how many faces were turned).
             candidates: sample this many meshes (1 to 64; seeds drawn from ``seed``, the first is
                 ``seed`` itself) and keep the one whose surface is closest to the source's points
-                (Chamfer distance); costs as many runs (default 2; 1 with ``method="released"``).
+                (Chamfer distance); costs as many runs (default 3; 1 with ``method="released"``).
                 ``metadata["candidate"]`` says which was kept (from 0),
                 ``metadata["candidate_distances"]`` each one's distance.
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
