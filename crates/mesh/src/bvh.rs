@@ -105,18 +105,20 @@ impl Bvh {
         }
         let mut best = f64::INFINITY;
         let mut candidates: Vec<(usize, f64)> = Vec::new();
-        let mut stack: Vec<u32> = vec![0];
-        while let Some(n) = stack.pop() {
-            let node = self.nodes[n as usize];
+        // Nodes with their box's squared distance to `p`, as in `closest`: each computed once.
+        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
+        stack.push((0, self.nodes[0].bounds.dist2(p)));
+        while let Some((n, d2)) = stack.pop() {
             let reach = best + tolerance;
-            if node.bounds.dist2(p) > reach * reach {
+            if d2 > reach * reach {
                 continue;
             }
+            let node = self.nodes[n as usize];
             if node.count == 0 {
                 // The nearer child is visited first (pushed last), so the closest is found early.
                 let (l, r) = (node.first, node.first + 1);
-                let near_left = self.nodes[l as usize].bounds.dist2(p) < self.nodes[r as usize].bounds.dist2(p);
-                stack.extend(if near_left { [r, l] } else { [l, r] });
+                let (dl, dr) = (self.nodes[l as usize].bounds.dist2(p), self.nodes[r as usize].bounds.dist2(p));
+                stack.extend(if dl < dr { [(r, dr), (l, dl)] } else { [(l, dl), (r, dr)] });
                 continue;
             }
             for i in node.first..node.first + node.count {
