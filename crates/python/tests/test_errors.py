@@ -283,9 +283,11 @@ def test_a_generation_that_collapses_is_a_generation_error_as_in_the_cli(model, 
     # One face drawn at a high temperature without the face grammar, welded within 8 bins: for some seeds
     # its corners merge and the CLI refuses the run. Which seeds do depends on the CPU (the attention
     # kernels differ per instruction set), so the seed is found here, with the CLI as the reference, and
-    # the package must agree with the CLI on every seed tried.
-    opts = dict(steps=1, temperature=50.0, face_grammar=False, remask_invalid=False, weld=8)
-    flags = ["--steps", 1, "--temperature", 50, "--face-grammar", "false", "--remask-invalid", "false", "--weld", 8]
+    # the package must agree with the CLI on every seed tried. One candidate: with several, a run fails only
+    # when every candidate collapses.
+    opts = dict(steps=1, temperature=50.0, face_grammar=False, remask_invalid=False, weld=8, candidates=1)
+    flags = ["--steps", 1, "--temperature", 50, "--face-grammar", "false", "--remask-invalid", "false", "--weld", 8,
+             "--candidates", 1]
     prefix = "all 1 generated faces collapsed when decoded (welding 8 bins)"
     collapsed = False
     for seed in range(16):
