@@ -4,6 +4,7 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use tssr_kernels::matmul::Precision;
 
 mod args;
 mod commands;
@@ -20,6 +21,12 @@ struct Cli {
     /// CPU threads for the model's kernels (default: every core), e.g. to run two jobs side by side.
     #[arg(long, global = true, value_parser = clap::value_parser!(u64).range(1..=1024))]
     threads: Option<u64>,
+    /// Precision of the network's matrix products: f32, or bf16 operands with f32 sums (CPUs with
+    /// AVX512-BF16: AMD Zen 4 and later, Intel Cooper Lake / Sapphire Rapids and later; weights,
+    /// gradients and optimiser state stay f32; CPU only: on CUDA the products stay f32).
+    /// docs/performance.md has what it gains and costs.
+    #[arg(long, global = true, value_name = "PRECISION", default_value_t = Precision::F32)]
+    matmul: Precision,
     #[command(subcommand)]
     command: Command,
 }
@@ -70,6 +77,24 @@ enum Command {
 /// mimalloc's `mi_option_purge_delay` (index 15 of `mi_option_e` in mimalloc.h, v2 and v3).
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
+/// Stack of each rayon worker, the command's thread among them: the main thread's 8 MiB (candle
+/// walks the autograd graph recursively); untouched pages cost nothing.
+const WORKER_STACK: usize = 8 << 20;
+
+/// Runs the command on a worker of rayon's global pool instead of the main thread. candle's
+/// element-wise ops and the glue between kernels run on the command's thread; on a worker, each
+/// parallel call it makes (matmuls, fused kernels, attention) is split on the spot, the thread taking
+/// a share of the work, where from outside the pool the job is queued for the workers and the main
+/// thread sleeps until they are done (a wake-up and a sleep per call, thousands per step). Measured
+/// on the 2-core AMD EPYC, alternating in one sitting (`bench model --config configs/tiny-full.toml
+/// --batch 2`): train step at 100 faces 677 / 730 / 616 → 629 / 624 / 570 ms, at 500 faces 7,221 →
+/// 6,929 ms. `--threads` (RAYON_NUM_THREADS) sets the pool's size as before.
+fn on_rayon_worker<R: Send>(run: impl FnOnce() -> R + Send) -> R {
+    // Fails only if the pool was already built, which nothing before this point does.
+    let _ = rayon::ThreadPoolBuilder::new().stack_size(WORKER_STACK).build_global();
+    rayon::scope(|_| run())
+}
+
 fn main() -> ExitCode {
     // A closed pipe (`tssr info … | head`) ends the process quietly, as for any Unix tool, instead of
     // a panic in `println!`.
@@ -99,7 +124,11 @@ fn main() -> ExitCode {
     if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
         std::env::set_var("CANDLE_NUM_THREADS", "1");
     }
-    let result = match cli.command {
+    if let Err(e) = tssr_kernels::matmul::set_precision(cli.matmul) {
+        eprintln!("error: --matmul {}: {e}", cli.matmul);
+        return ExitCode::from(1);
+    }
+    let run = move || match cli.command {
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Tokenize(a) => commands::tokenize::run(a),
         Command::Detokenize(a) => commands::detokenize::run(a),
@@ -119,11 +148,24 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info::run(a),
         Command::Bench(b) => commands::bench::run(b),
     };
+    let result = on_rayon_worker(run);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// clap's own consistency checks over every subcommand, with the global flags propagated: a
+    /// global flag named like a subcommand's own (`export --precision`) fails here, not at run time.
+    #[test]
+    fn the_command_line_is_consistent() {
+        super::Cli::command().debug_assert();
     }
 }

@@ -131,6 +131,23 @@ fn sample_shapes_render() {
 }
 
 #[test]
+fn matmul_bf16_trains_or_says_what_the_cpu_lacks() {
+    assert_eq!(tssr(&["--matmul", "fp8", "info"]).status.code(), Some(2));
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = train_micro(dir.path(), &run, "2", &["--matmul", "bf16"]);
+    if tssr_kernels::matmul::bf16_supported() {
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains("bf16 matmuls"), "{}", stderr(&o));
+        assert!(run.join("checkpoint.safetensors").exists());
+    } else {
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        assert!(stderr(&o).contains("AVX512-BF16"), "{}", stderr(&o));
+        assert!(!run.exists(), "nothing is written when the precision cannot run");
+    }
+}
+
+#[test]
 fn train_resume_generate_and_eval() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

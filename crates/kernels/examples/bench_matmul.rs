@@ -1,7 +1,9 @@
 //! candle's f32 matmul at the shapes of the `tiny` network's linear layers (rows = tokens of a batch,
 //! `k` → `n` features): GFLOP/s per shape, forward (`x·Wᵀ`) and the two backward products
 //! (`dy·W`, `dyᵀ·x`), median of 20, and `dW` as candle's backward computes it (`(xᵀ·dy)ᵀ` made
-//! contiguous). `bench_matmul_torch.py` next to this file runs the same shapes.
+//! contiguous). `bench_matmul_torch.py` next to this file runs the same shapes. Where the CPU has
+//! AVX512-BF16, a second table: [`tssr_kernels::matmul::linear`] forward and forward + backward in
+//! f32 and in bf16, alternating.
 //!
 //! ```text
 //! cargo run --release -p tssr-kernels --example bench_matmul [-- ROWS,ROWS,...]
@@ -9,7 +11,8 @@
 
 use std::time::Instant;
 
-use candle_core::{Device, Result, Tensor};
+use candle_core::{Device, Result, Tensor, Var};
+use tssr_kernels::matmul::{bf16_supported, linear, set_precision, Precision};
 
 fn median_ms(mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     f()?;
@@ -51,6 +54,39 @@ fn main() -> Result<()> {
                 gf(dx),
                 gf(dw),
                 gf(dwt)
+            );
+        }
+    }
+    if !bf16_supported() {
+        println!("(no AVX512-BF16 on this CPU: no bf16 table)");
+        return Ok(());
+    }
+    println!(
+        "\n{:>6} {:>5} {:>5} | fwd ms f32 / bf16 | fwd+bwd ms f32 / bf16 | speed-up fwd, fwd+bwd",
+        "rows", "k", "n"
+    );
+    for &m in &rows {
+        for (k, n) in [(128, 128), (128, 512), (512, 128), (128, 128 * 3)] {
+            let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (m, k), &dev)?)?;
+            let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (n, k), &dev)?)?;
+            let dy = Tensor::randn(0f32, 1.0, (m, n), &dev)?;
+            let fwd = || linear(&x, &w).map(|_| ());
+            let both = || (linear(&x, &w)? * &dy)?.sum_all()?.backward().map(|_| ());
+            let mut t = [[0.0; 2]; 2]; // [fwd, both][f32, bf16]
+            for p in [Precision::F32, Precision::Bf16] {
+                set_precision(p).expect("checked above");
+                t[0][p as usize] = median_ms(fwd)?;
+                t[1][p as usize] = median_ms(both)?;
+            }
+            set_precision(Precision::F32).expect("f32");
+            println!(
+                "{m:>6} {k:>5} {n:>5} | {:>8.3} / {:>7.3} | {:>10.3} / {:>7.3} | {:>5.2}x {:>5.2}x",
+                t[0][0],
+                t[0][1],
+                t[1][0],
+                t[1][1],
+                t[0][0] / t[0][1],
+                t[1][0] / t[1][1]
             );
         }
     }

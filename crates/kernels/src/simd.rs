@@ -110,9 +110,11 @@ macro_rules! simd_dispatch {
 /// Lanes of the hand-unrolled reductions: one AVX-512 register of f32.
 pub(crate) const LANES: usize = 16;
 
-/// `exp(x)` for f32, Cephes `expf`: range reduction by ln 2 and a degree-6 polynomial, relative
-/// error ≈ 2e-7 over the normal range; `x < −87.3` (including −∞) gives exactly 0. Branch-free, so
-/// loops over it vectorise.
+/// `exp(x)` for f32: range reduction by ln 2 (Cody–Waite, two constants), then
+/// `eʳ ≈ 1 + r + r²·q(r)` on |r| ≤ ln 2 / 2 with a cubic `q` fitted for minimax relative error
+/// (degree 5 in all, two terms fewer than Cephes `expf`'s, as accurate: relative error ≤ 2e-7 over the
+/// normal range). `x ≤ −88` (including −∞) gives exactly 0: there n = −127, whose 2ⁿ built below has
+/// no bits set. Branch-free, so loops over it vectorise.
 #[inline(always)]
 pub(crate) fn exp<F: MulAdd>(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
@@ -120,25 +122,19 @@ pub(crate) fn exp<F: MulAdd>(x: f32) -> f32 {
     const LN2_LO: f32 = -2.121_944_4e-4;
     // Adding and subtracting 1.5·2²³ rounds to the nearest integer (|v| < 2²²).
     const ROUND: f32 = 12_582_912.0;
-    let xc = x.clamp(-87.3, 88.3);
+    let xc = x.clamp(-88.0, 88.3);
     let n = F::mul_add(xc, LOG2E, ROUND) - ROUND;
     let r = F::mul_add(n, -LN2_LO, F::mul_add(n, -LN2_HI, xc));
-    let mut p = 1.987_569_1e-4;
-    p = F::mul_add(p, r, 1.398_199_9e-3);
-    p = F::mul_add(p, r, 8.333_452e-3);
-    p = F::mul_add(p, r, 4.166_579_6e-2);
-    p = F::mul_add(p, r, 0.166_666_65);
-    p = F::mul_add(p, r, 0.5);
-    let y = F::mul_add(p, r * r, r) + 1.0;
+    let mut q = 8.316_658e-3;
+    q = F::mul_add(q, r, 4.189_104_6e-2);
+    q = F::mul_add(q, r, 0.166_670_72);
+    q = F::mul_add(q, r, 0.499_992_22);
+    let y = F::mul_add(q, r * r, r) + 1.0;
     // 2ⁿ without a float → int conversion (Rust's saturating `as` does not vectorise): n + 127 ∈
-    // [1, 254] lands in the low mantissa bits of n + 127 + 2²³; shifting them into the exponent field
-    // drops the rest.
+    // [0, 254] lands in the low mantissa bits of n + 127 + 2²³; shifting them into the exponent field
+    // drops the rest (n + 127 = 0 leaves no bit: 2ⁿ = 0).
     let two_n = f32::from_bits((n + (127.0 + 8_388_608.0)).to_bits() << 23);
-    if x < -87.3 {
-        0.0
-    } else {
-        y * two_n
-    }
+    y * two_n
 }
 pub(crate) use simd_dispatch;
 
@@ -155,8 +151,14 @@ mod tests {
                 ((exp::<Unfused>(x) - x.exp()) / x.exp()).abs().max(((exp::<Fused>(x) - x.exp()) / x.exp()).abs());
             worst = worst.max(rel);
         }
-        assert!(worst < 1e-6, "max relative error {worst}");
-        assert_eq!(exp::<Unfused>(f32::NEG_INFINITY), 0.0);
-        assert_eq!(exp::<Fused>(-100.0), 0.0);
+        assert!(worst < 3e-7, "max relative error {worst}");
+        for x in [f32::NEG_INFINITY, -100.0, -88.0] {
+            assert_eq!(exp::<Unfused>(x), 0.0);
+            assert_eq!(exp::<Fused>(x), 0.0);
+        }
+        // Just above the cut-off the result is still the (tiny, normal) true value.
+        let tiny = exp::<Fused>(-87.3);
+        assert!((tiny / (-87.3f64).exp() as f32 - 1.0).abs() < 1e-5, "exp(-87.3) = {tiny}");
+        assert!(exp::<Fused>(f32::NAN).is_nan());
     }
 }

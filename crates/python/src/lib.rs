@@ -238,6 +238,20 @@ fn read_points<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArr
     Ok(points_array(py, &cloud))
 }
 
+/// Set the precision of the network's matrix products for the whole process: `"f32"` (the default)
+/// or `"bf16"` (bf16 operands, f32 sums; CPUs with AVX512-BF16), as the CLI's `--matmul`.
+#[pyfunction]
+fn set_matmul_precision(name: &str) -> PyResult<()> {
+    let p: tssr_kernels::matmul::Precision = name.parse().map_err(errors::invalid)?;
+    tssr_kernels::matmul::set_precision(p).map_err(|e| errors::DeviceError::new_err(e.to_string()))
+}
+
+/// The precision of the network's matrix products: `"f32"` or `"bf16"`.
+#[pyfunction]
+fn matmul_precision() -> String {
+    tssr_kernels::matmul::precision().to_string()
+}
+
 /// A test hook: panics inside [`no_panic`], as a bug would, to show that Python gets a
 /// `tssr.GenerationError` and not pyo3's `PanicException` (a `BaseException`).
 #[pyfunction]
@@ -267,6 +281,8 @@ fn _tssr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics, m)?)?;
     m.add_function(wrap_pyfunction!(shapes, m)?)?;
     m.add_function(wrap_pyfunction!(shape_families, m)?)?;
+    m.add_function(wrap_pyfunction!(set_matmul_precision, m)?)?;
+    m.add_function(wrap_pyfunction!(matmul_precision, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
 }

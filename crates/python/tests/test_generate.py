@@ -295,3 +295,23 @@ def test_memory_does_not_grow_over_100_generations(model, barrel):
     end = rss_mib()
     print(f"RSS {start:.1f} MiB after warm-up, {end:.1f} MiB after 100 calls (peak {peak:.1f})")
     assert end - start < 10, (start, end)
+
+
+def test_bf16_matmuls_give_the_cli_file_or_a_clear_error(model, run_cli, tmp_path, barrel):
+    assert tssr.matmul_precision() == "f32"
+    with pytest.raises(ValueError, match="unknown precision"):
+        tssr.set_matmul_precision("fp8")
+    try:
+        tssr.set_matmul_precision("bf16")
+    except tssr.DeviceError as e:
+        assert "AVX512-BF16" in str(e)
+        assert tssr.matmul_precision() == "f32"
+        pytest.skip("this CPU has no AVX512-BF16")
+    try:
+        assert tssr.matmul_precision() == "bf16"
+        want = cli_generate(run_cli, tmp_path, barrel, 40, 3, "--matmul", "bf16")
+        got = py_bytes(model.generate(barrel, 40, seed=3), tmp_path, "py-bf16.obj")
+        assert got == want
+    finally:
+        tssr.set_matmul_precision("f32")
+    assert tssr.matmul_precision() == "f32"

@@ -343,9 +343,10 @@ pub fn run(a: Args) -> Result<()> {
         super::progress_bar(schedule.steps, "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]");
     bar.set_position(start);
     eprintln!(
-        "training {} ({} params) from step {start} to {}: {}",
+        "training {} ({} params, {} matmuls) from step {start} to {}: {}",
         trainer.config().name,
         trainer.varmap().all_vars().iter().map(|v| v.elem_count()).sum::<usize>(),
+        tssr_kernels::matmul::precision(),
         schedule.steps,
         serde_json::to_string(&trainer.settings().data.sources)?
     );

@@ -64,7 +64,7 @@ impl Module for Linear {
         let dims = x.dims();
         let d_in = dims[dims.len() - 1];
         let rows = x.elem_count() / d_in.max(1);
-        let y = x.reshape((rows, d_in))?.matmul(&self.weight.t()?)?; // [rows, d_out]
+        let y = tssr_kernels::matmul::linear(&x.reshape((rows, d_in))?, &self.weight)?; // [rows, d_out]
         let y = match &self.bias {
             Some(b) => tssr_kernels::ops::bias::add_bias(&y, b)?,
             None => y,

@@ -54,6 +54,8 @@ __all__ = [
     "sample_points",
     "metrics",
     "shapes",
+    "set_matmul_precision",
+    "matmul_precision",
     "SHAPE_FAMILIES",
     "BUILTIN_MODEL",
     "Error",
@@ -62,6 +64,23 @@ __all__ = [
     "DeviceError",
     "GenerationError",
 ]
+
+def set_matmul_precision(name: str) -> None:
+    """Set the precision of the network's matrix products for the whole process (every model, every
+    thread), as the CLI's ``--matmul``: ``"f32"`` (the default) or ``"bf16"`` (bf16 operands with
+    f32 sums, on CPUs with AVX512-BF16: faster, and slightly different meshes for one seed).
+
+    Raises ``ValueError`` for another name and :class:`DeviceError` where the CPU lacks AVX512-BF16.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"precision must be a str, got {type(name).__name__}")
+    _tssr.set_matmul_precision(name)
+
+
+def matmul_precision() -> str:
+    """The precision set by :func:`set_matmul_precision`: ``"f32"`` or ``"bf16"``."""
+    return _tssr.matmul_precision()
+
 
 #: The shape families :func:`shapes` draws from (all of them when ``families`` is None).
 SHAPE_FAMILIES: Tuple[str, ...] = tuple(_tssr.shape_families())

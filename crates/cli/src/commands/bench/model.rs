@@ -121,6 +121,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let report = serde_json::json!({
         "config": cfg.name, "params": counts, "threads": rayon::current_num_threads(),
+        "precision": tssr_kernels::matmul::precision().to_string(),
         "matmul_peak_gflops": peak, "runs": runs, "peak_rss_mib": peak_rss_mib(),
     });
     if a.json {

@@ -2,9 +2,10 @@
 
 use rayon::prelude::*;
 
-use super::kernels::{dot, exp_sub, matmul, softmax_grad, Mat, MatMut};
+use super::kernels::{dot, exp_sub, softmax_grad};
 use super::{balanced, band_tile, Problem, Strided4, TileKeys};
 use crate::attention::Dims;
+use crate::matmul::{matmul, Mat, MatMut};
 
 /// Keys × query rows per tile for full attention (measured on AVX-512, D = 64).
 const FULL_TILE: Tile = Tile { keys: 128, rows: 128 };

@@ -2,9 +2,10 @@
 
 use rayon::prelude::*;
 
-use super::kernels::{exp_sub_sum, matmul, row_max, scale, Mat, MatMut};
+use super::kernels::{exp_sub_sum, row_max, scale};
 use super::{balanced, band_tile, Problem, Strided4, TileKeys};
 use crate::attention::Dims;
+use crate::matmul::{matmul, Mat, MatMut};
 
 /// Query rows × keys per tile for full attention (measured on AVX-512, D = 64: larger tiles amortise
 /// the per-call cost of the tile products and of the row reductions).

@@ -266,9 +266,16 @@ impl<'a> Strided4<'a> {
     }
 
     /// Rows `[r0, r0 + rows)` × all `d` columns of (batch `b`, head `h`), as a matrix view.
-    fn rows(&self, b: usize, h: usize, r0: usize, rows: usize, d: usize) -> kernels::Mat<'a> {
+    fn rows(&self, b: usize, h: usize, r0: usize, rows: usize, d: usize) -> crate::matmul::Mat<'a> {
         let [sb, sh, sr, sc] = self.stride;
-        kernels::Mat { data: self.data, offset: self.offset + b * sb + h * sh + r0 * sr, rows, cols: d, rs: sr, cs: sc }
+        crate::matmul::Mat {
+            data: self.data,
+            offset: self.offset + b * sb + h * sh + r0 * sr,
+            rows,
+            cols: d,
+            rs: sr,
+            cs: sc,
+        }
     }
 }
 
