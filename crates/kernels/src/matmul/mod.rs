@@ -132,7 +132,7 @@ fn mat<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<Mat<'a>> {
     Ok(Mat { data, offset: l.start_offset(), rows, cols, rs, cs })
 }
 
-/// `a · b` as a new `[a.rows, b.cols]` tensor, in bf16, in parallel.
+/// `a · b` as a new row-major `[a.rows, b.cols]` vector, in bf16, in parallel.
 #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
 fn product(a: Mat, b: Mat) -> candle_core::Result<Vec<f32>> {
     if a.cols != b.rows {
