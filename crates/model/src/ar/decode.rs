@@ -89,7 +89,8 @@ fn pick(row: &[f32], temperature: f64, top_k: usize, rng: &mut ChaCha8Rng) -> u3
 
 /// Sample a mesh for the point cloud `points` `[1, P, 6]`: coordinate tokens, a whole number of
 /// faces (a face cut off by the limit, or one still at a dead end after [`MAX_RESTARTS`] restarts,
-/// is never returned). `on_face` sees the face count as it grows.
+/// is never returned; greedy decoding samples a face's restarts). `on_face` sees the face count as
+/// it grows.
 pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl FnMut(usize)) -> Result<TokenSeq> {
     let cfg = net.config();
     if opts.max_faces == 0 || opts.max_faces > cfg.max_faces || opts.min_faces > opts.max_faces {
@@ -160,7 +161,10 @@ pub fn decode(net: &ArNet, points: &Tensor, opts: &ArOptions, mut on_face: impl 
                 }
             }
         }
-        let next = pick(&row, opts.temperature, opts.top_k, &mut rng);
+        // Greedy decoding would retrace a face that hit a dead end on every restart: its retries
+        // sample instead (temperature 1), so that `min_faces` is still reached.
+        let temperature = if restarts > 0 && opts.temperature == 0.0 { 1.0 } else { opts.temperature };
+        let next = pick(&row, temperature, opts.top_k, &mut rng);
         if next == eos {
             break;
         }
