@@ -337,26 +337,21 @@ impl PackedB {
     }
 }
 
-/// [`check_product`], and that the CPU has the instructions.
-fn check(dst: &MatMut, a: &Mat, b: &Mat) {
-    check_product(dst, a, b);
-    assert!(supported(), "bf16 matmul on a CPU without AVX512-BF16");
-}
-
 /// `dst ← [dst +] alpha · a · b` with `a`, `b` rounded to bf16 and the products summed in f32, on
 /// the calling thread (the attention kernel parallelises over its tiles).
 ///
 /// # Panics
 /// On mismatched sizes, views outside their slices, or a CPU without AVX512-BF16 ([`supported`]).
 pub(crate) fn matmul(dst: MatMut, a: Mat, b: Mat, alpha: f32, accumulate: bool) {
-    check(&dst, &a, &b);
+    check_product(&dst, &a, &b);
+    assert!(supported(), "bf16 matmul on a CPU without AVX512-BF16");
     if dst.rows == 0 || dst.cols == 0 {
         return;
     }
     if a.cols == 0 {
         return super::f32::matmul(dst, a, b, alpha, accumulate); // nothing to multiply: zeros or dst
     }
-    // SAFETY: `check` established the CPU features and that every element read (`a`, `b`) or
+    // SAFETY: the checks above established the CPU features and that every element read (`a`, `b`) or
     // written (`dst`, rows `rs ≥ cols` apart) lies inside its slice; `dst` is borrowed mutably.
     unsafe {
         let packed = PackedB::new(b, false);

@@ -100,7 +100,7 @@ pub fn precision() -> Precision {
 /// `dst ← [dst +] alpha · a · b` on the calling thread, in the process's [`precision`].
 pub(crate) fn matmul(dst: MatMut, a: Mat, b: Mat, alpha: f32, accumulate: bool) {
     #[cfg(target_arch = "x86_64")]
-    if precision() == Precision::Bf16 && a.cols > 0 {
+    if precision() == Precision::Bf16 {
         return bf16::matmul(dst, a, b, alpha, accumulate);
     }
     f32::matmul(dst, a, b, alpha, accumulate)
@@ -115,8 +115,7 @@ pub fn linear(x: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
         && x.dtype() == DType::F32
         && w.dtype() == DType::F32
         && x.rank() == 2
-        && w.rank() == 2
-        && x.dim(1)? > 0;
+        && w.rank() == 2;
     if bf16 {
         return x.apply_op2(w, LinearBf16);
     }
