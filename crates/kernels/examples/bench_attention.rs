@@ -6,7 +6,9 @@
 //! ```
 //! Defaults: B = 2, H = 4, D = 64, S ∈ {1024, 4608, 18000} tokens, full attention and a window of
 //! 8 faces at the token level (9 positions per face). The plain path is skipped where its
-//! `[B, H, S, S]` scores would not fit comfortably in memory. GFLOP/s count the useful work of the
+//! `[B, H, S, S]` scores would not fit comfortably in memory, and with `FUSED_ONLY=1` (to profile the
+//! fused kernel). Where the CPU has AVX512-BF16, every size runs twice, with f32 and then bf16 tile
+//! products ([`set_precision`]; the plain path in f32 only). GFLOP/s count the useful work of the
 //! visible (query, key) pairs: forward 4·D per pair, backward 2.5× that (the FlashAttention-2
 //! paper's convention); the GF/s columns are the fused kernel's. "f+b floor" is the same
 //! forward + backward harness (fresh variables, `Σ out ⊙ w`, candle's backprop and its gradient
@@ -22,6 +24,7 @@ use std::time::{Duration, Instant};
 
 use candle_core::{Device, Result, Tensor, Var};
 use tssr_kernels::attention::{fused_attention, plain_attention, AttnSpec, Window};
+use tssr_kernels::matmul::{bf16_supported, set_precision, Precision};
 
 type AttnFn = fn(&Tensor, &Tensor, &Tensor, &AttnSpec) -> Result<Tensor>;
 
@@ -38,7 +41,8 @@ fn main() -> Result<()> {
     let (b, h, d, faces) = (num(1, 2), num(2, 4), num(3, 64), num(4, 8));
     println!("B={b} H={h} D={d}, threads={}, times: best of ≥ 3 runs, ms", rayon::current_num_threads());
     println!(
-        "{:>6} {:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7} {:>7} | {:>9}",
+        "{:>4} {:>6} {:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7} {:>7} | {:>9}",
+        "mm",
         "S",
         "window",
         "plain fwd",
@@ -54,13 +58,19 @@ fn main() -> Result<()> {
     );
     for &s in &lengths {
         for window in [None, Some(Window::new(faces, 9, 9))] {
-            bench(b, h, s, d, window)?;
+            for precision in [Precision::F32, Precision::Bf16] {
+                if precision == Precision::Bf16 && !bf16_supported() {
+                    continue;
+                }
+                set_precision(precision).expect("supported");
+                bench(b, h, s, d, window, precision)?;
+            }
         }
     }
     Ok(())
 }
 
-fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Result<()> {
+fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>, precision: Precision) -> Result<()> {
     let dev = Device::Cpu;
     let q = Tensor::randn(0f32, 1.0, (b, h, s, d), &dev)?; // [B, H, S, D]
     let k = Tensor::randn(0f32, 1.0, (b, h, s, d), &dev)?;
@@ -73,7 +83,9 @@ fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Resu
     let fwd_flop = (4 * b * h * pairs * d) as f64;
     let fb_flop = fwd_flop * 3.5;
 
-    let plain_fits = b * h * s * s * 4 <= PLAIN_SCORES_LIMIT;
+    let plain_fits = precision == Precision::F32
+        && b * h * s * s * 4 <= PLAIN_SCORES_LIMIT
+        && std::env::var_os("FUSED_ONLY").is_none();
     // The fused path first: the plain path's multi-GB score tensors leave the allocator and the
     // kernel's page reclaim busy for a while, which would slow down whatever is timed next.
     let fused_fwd = time(|| forward(fused_attention, &q, &k, &v, &spec))?;
@@ -98,7 +110,7 @@ fn bench(b: usize, h: usize, s: usize, d: usize, window: Option<Window>) -> Resu
     };
     let window = window.map_or("full".to_string(), |w| format!("{} faces", w.faces));
     println!(
-        "{s:>6} {window:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7.1} {:>7.1} | {:>9}",
+        "{precision:>4} {s:>6} {window:>9} | {:>10} {:>10} {:>8} | {:>10} {:>10} {:>8} {:>9} | {:>7.1} {:>7.1} | {:>9}",
         ms(plain_fwd),
         ms(Some(fused_fwd)),
         ratio(plain_fwd, fused_fwd),
