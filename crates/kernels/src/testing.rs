@@ -2,9 +2,14 @@
 
 use candle_core::{Tensor, Var};
 
+/// max |t| over all elements (an f32 tensor).
+pub fn max_abs(t: &Tensor) -> f32 {
+    t.abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+}
+
 /// max |a − b| over all elements (f32 tensors of one shape).
 pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+    max_abs(&(a - b).unwrap())
 }
 
 /// A fused two-input op against its composite oracle on inputs `a`, `b`: the outputs and both inputs'

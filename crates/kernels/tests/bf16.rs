@@ -6,7 +6,7 @@
 use candle_core::{Device, Tensor, Var};
 use tssr_kernels::attention::{attention_with, plain_attention, AttnSpec, Backend, Window};
 use tssr_kernels::matmul::{bf16_supported, linear, precision, set_precision, Precision};
-use tssr_kernels::testing::max_abs_diff;
+use tssr_kernels::testing::{max_abs, max_abs_diff};
 
 fn bf16_or_skip() -> bool {
     if !bf16_supported() {
@@ -16,11 +16,6 @@ fn bf16_or_skip() -> bool {
     set_precision(Precision::Bf16).expect("supported");
     assert_eq!(precision(), Precision::Bf16);
     true
-}
-
-/// The largest |value| of a tensor.
-fn largest(t: &Tensor) -> f32 {
-    t.abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
 }
 
 /// Output and the three input gradients of `Σ attention(q, k, v) ⊙ w`.
@@ -49,7 +44,7 @@ fn bf16_attention_and_linear_match_f32_within_rounding() {
         let fused = attention_and_grads(true, &inputs, &w, &spec);
         let plain = attention_and_grads(false, &inputs, &w, &spec);
         for ((f, p), what) in fused.iter().zip(&plain).zip(["out", "dq", "dk", "dv"]) {
-            let (diff, scale) = (max_abs_diff(f, p), largest(p));
+            let (diff, scale) = (max_abs_diff(f, p), max_abs(p));
             // bf16 keeps 8 significant bits: a relative error of 2⁻⁹ per operand.
             assert!(diff < 2e-2 * scale, "{what} (s = {s}, window {window:?}): {diff}, largest {scale}");
             // ... and the kernel does use bf16: f32 would agree to ~1e-6.
@@ -63,5 +58,5 @@ fn bf16_attention_and_linear_match_f32_within_rounding() {
     let wt = Tensor::randn(0f32, 1.0, (64, 128), &dev).unwrap();
     let (y, y32) = (linear(&x, &wt).unwrap(), x.matmul(&wt.t().unwrap()).unwrap());
     let diff = max_abs_diff(&y, &y32);
-    assert!(diff < 2e-2 * largest(&y32) && diff > 1e-5 * largest(&y32), "linear: {diff}");
+    assert!(diff < 2e-2 * max_abs(&y32) && diff > 1e-5 * max_abs(&y32), "linear: {diff}");
 }

@@ -199,7 +199,7 @@ impl CustomOp2 for LinearBf16 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testing::max_abs_diff;
+    use crate::testing::{max_abs, max_abs_diff};
     use candle_core::Var;
 
     /// The bf16 op against candle's f32 matmul: the forward equals the f32 product of the
@@ -229,8 +229,7 @@ mod tests {
             let g32 = (&y32 * &dy).unwrap().sum_all().unwrap().backward().unwrap();
             for (v, what) in [(&x, "dx"), (&w, "dw")] {
                 let (a, b) = (g.get(v).unwrap(), g32.get(v).unwrap());
-                let scale =
-                    b.abs().unwrap().max_keepdim(0).unwrap().max_keepdim(1).unwrap().to_vec2::<f32>().unwrap()[0][0];
+                let scale = max_abs(b);
                 let diff = max_abs_diff(a, b);
                 assert!(diff < 2e-2 * scale, "{what}: {diff} (largest {scale})");
                 assert_eq!(a.dims(), b.dims(), "{what}");

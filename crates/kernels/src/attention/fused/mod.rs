@@ -41,6 +41,7 @@ mod kernels;
 use candle_core::{CpuStorage, CustomOp3, DType, Device, Layout, Result, Shape, Storage, Tensor};
 
 use super::{check_inputs, AttnSpec, Dims, Window};
+use crate::matmul::Mat;
 
 /// Attention through the fused FlashAttention-2 CPU kernel (f32, CPU only).
 ///
@@ -266,16 +267,9 @@ impl<'a> Strided4<'a> {
     }
 
     /// Rows `[r0, r0 + rows)` × all `d` columns of (batch `b`, head `h`), as a matrix view.
-    fn rows(&self, b: usize, h: usize, r0: usize, rows: usize, d: usize) -> crate::matmul::Mat<'a> {
+    fn rows(&self, b: usize, h: usize, r0: usize, rows: usize, d: usize) -> Mat<'a> {
         let [sb, sh, sr, sc] = self.stride;
-        crate::matmul::Mat {
-            data: self.data,
-            offset: self.offset + b * sb + h * sh + r0 * sr,
-            rows,
-            cols: d,
-            rs: sr,
-            cs: sc,
-        }
+        Mat { data: self.data, offset: self.offset + b * sb + h * sh + r0 * sr, rows, cols: d, rs: sr, cs: sc }
     }
 }
 
@@ -367,6 +361,7 @@ mod tests {
 
     use super::FlashAttention;
     use crate::attention::tests::tensor;
+    use crate::testing::max_abs_diff;
 
     /// The packed logsumexp column equals `log Σ exp(scale · Q Kᵀ)`, and a loss that uses it gets
     /// the right gradients (`∂L/∂S = P`).
@@ -390,12 +385,9 @@ mod tests {
         let reference = Tensor::cat(&[out.flatten_all().unwrap(), lse.flatten_all().unwrap()], 0).unwrap();
         let plain_grads = (&reference * &weights).unwrap().sum_all().unwrap().backward().unwrap();
 
-        let diff = |a: &Tensor, b: &Tensor| -> f32 {
-            (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap()
-        };
-        assert!(diff(&packed, &reference) < 1e-4);
+        assert!(max_abs_diff(&packed, &reference) < 1e-4);
         for t in [q, k, v] {
-            let g = diff(fused_grads.get(t).unwrap(), plain_grads.get(t).unwrap());
+            let g = max_abs_diff(fused_grads.get(t).unwrap(), plain_grads.get(t).unwrap());
             assert!(g < 1e-4, "gradient differs by {g}");
         }
     }
