@@ -2,8 +2,10 @@
 //! `k` → `n` features): GFLOP/s per shape, forward (`x·Wᵀ`) and the two backward products
 //! (`dy·W`, `dyᵀ·x`), median of 20, and `dW` as candle's backward computes it (`(xᵀ·dy)ᵀ` made
 //! contiguous). `bench_matmul_torch.py` next to this file runs the same shapes. Where the CPU has
-//! AVX512-BF16, a second table: [`tssr_kernels::matmul::linear`] forward and forward + backward in
-//! f32 and in bf16, alternating.
+//! AVX512-BF16, a second table: [`tssr_kernels::matmul::linear`] in f32 and in bf16, alternating,
+//! on each of the three products alone (forward `x·Wᵀ`, `dx = dy·W`, `dW = dyᵀ·x`, the operand
+//! layouts its backward uses) and forward + backward through candle's graph (a product with `dy`, a
+//! sum and `backward`: that harness costs as much as the products at 9,000 rows).
 //!
 //! ```text
 //! cargo run --release -p tssr-kernels --example bench_matmul [-- ROWS,ROWS,...]
@@ -62,32 +64,32 @@ fn main() -> Result<()> {
         return Ok(());
     }
     println!(
-        "\n{:>6} {:>5} {:>5} | fwd ms f32 / bf16 | fwd+bwd ms f32 / bf16 | speed-up fwd, fwd+bwd",
-        "rows", "k", "n"
+        "\n{:>6} {:>5} {:>5} | {:>17} {:>17} {:>17} {:>17} | speed-up fwd, dx, dW, fwd+bwd",
+        "rows", "k", "n", "fwd ms f32 / bf16", "dx", "dW", "fwd+bwd"
     );
     for &m in &rows {
         for (k, n) in [(128, 128), (128, 512), (512, 128), (128, 128 * 3)] {
             let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (m, k), &dev)?)?;
             let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (n, k), &dev)?)?;
             let dy = Tensor::randn(0f32, 1.0, (m, n), &dev)?;
-            let fwd = || linear(&x, &w).map(|_| ());
-            let both = || (linear(&x, &w)? * &dy)?.sum_all()?.backward().map(|_| ());
-            let mut t = [[0.0; 2]; 2]; // [fwd, both][f32, bf16]
+            let (wt, dyt, xt) = (w.t()?, dy.t()?, x.t()?);
+            let runs: [&dyn Fn() -> Result<()>; 4] = [
+                &|| linear(&x, &w).map(|_| ()),    // x·Wᵀ
+                &|| linear(&dy, &wt).map(|_| ()),  // dy·W
+                &|| linear(&dyt, &xt).map(|_| ()), // dyᵀ·x
+                &|| (linear(&x, &w)? * &dy)?.sum_all()?.backward().map(|_| ()),
+            ];
+            let mut t = [[0.0; 2]; 4]; // [product][f32, bf16]
             for p in [Precision::F32, Precision::Bf16] {
                 set_precision(p).expect("checked above");
-                t[0][p as usize] = median_ms(fwd)?;
-                t[1][p as usize] = median_ms(both)?;
+                for (t, run) in t.iter_mut().zip(&runs) {
+                    t[p as usize] = median_ms(run)?;
+                }
             }
             set_precision(Precision::F32).expect("f32");
-            println!(
-                "{m:>6} {k:>5} {n:>5} | {:>8.3} / {:>7.3} | {:>10.3} / {:>7.3} | {:>5.2}x {:>5.2}x",
-                t[0][0],
-                t[0][1],
-                t[1][0],
-                t[1][1],
-                t[0][0] / t[0][1],
-                t[1][0] / t[1][1]
-            );
+            let ms: Vec<String> = t.iter().map(|[a, b]| format!("{a:>7.3} / {b:>7.3}")).collect();
+            let up: Vec<String> = t.iter().map(|[a, b]| format!("{:.2}x", a / b)).collect();
+            println!("{m:>6} {k:>5} {n:>5} | {} | {}", ms.join(" "), up.join(" "));
         }
     }
     Ok(())
