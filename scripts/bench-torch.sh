@@ -71,15 +71,17 @@ python3 - "$results" "$ROUNDS" <<'EOF'
 import json, statistics, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 print(f"\nmedians over {sys.argv[2]} rounds (ms; each run itself a median of its timed steps); the last")
-print("columns: each round's train step over the same round's PyTorch fp32 step, and over PyTorch bf16's")
-print("| faces | impl | forward | train step | step / PyTorch's | per round | per round / PyTorch bf16 |")
-print("|---:|---|---:|---:|---:|---|---|")
+print("columns: each round's train step over the same round's PyTorch fp32 step, over PyTorch bf16's and")
+print("over tssr f32's (the inverse of bf16's speed-up)")
+print("| faces | impl | forward | train step | step / PyTorch's | per round | per round / PyTorch bf16 | per round / tssr f32 |")
+print("|---:|---|---:|---:|---:|---|---|---|")
 def is_torch(impl, bf16):
     return impl.startswith("pytorch") and impl.endswith(" bf16") == bf16
 for n in sorted({r["faces"] for r in rows}):
     at = [r for r in rows if r["faces"] == n]
     base = {r["round"]: r["train_step_ms"] for r in at if is_torch(r["impl"], False)}
     base16 = {r["round"]: r["train_step_ms"] for r in at if is_torch(r["impl"], True)}
+    ours = {r["round"]: r["train_step_ms"] for r in at if r["impl"] == "tssr"}
     torch = statistics.median(base.values()) if base else None
     for impl in sorted({r["impl"] for r in at}):
         rs = [r for r in at if r["impl"] == impl]
@@ -87,5 +89,5 @@ for n in sorted({r["faces"] for r in rows}):
         t = statistics.median(r["train_step_ms"] for r in rs)
         ratio = f"{t / torch:.2f}" if torch else "—"
         per = lambda b: " / ".join(f"{r['train_step_ms'] / b[r['round']]:.2f}" for r in rs if r["round"] in b) or "—"
-        print(f"| {n} | {impl} | {f:.0f} | {t:.0f} | {ratio} | {per(base)} | {per(base16)} |")
+        print(f"| {n} | {impl} | {f:.0f} | {t:.0f} | {ratio} | {per(base)} | {per(base16)} | {per(ours)} |")
 EOF
