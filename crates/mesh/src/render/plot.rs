@@ -28,9 +28,12 @@ fn line(img: &mut Image, (x0, y0): (f64, f64), (x1, y1): (f64, f64), colour: [u8
     }
 }
 
+/// A tick label: thousands as `k` with as many decimals as the value needs (up to two), so that
+/// neighbouring ticks such as 1,500 and 2,250 do not both read "2k".
 fn fmt_tick(v: f64) -> String {
     if v >= 1000.0 {
-        format!("{:.0}k", v / 1000.0)
+        let k = format!("{:.2}", v / 1000.0);
+        format!("{}k", k.trim_end_matches('0').trim_end_matches('.'))
     } else if v >= 1.0 {
         format!("{v:.0}")
     } else {
@@ -114,6 +117,12 @@ pub fn line_chart(series: &[Series], title: &str, x_label: &str, width: u32, hei
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_labels_keep_neighbouring_thousands_apart() {
+        let labels: Vec<String> = [1.0, 751.0, 1500.0, 2250.0, 3000.0, 12000.0, 0.5].map(fmt_tick).into();
+        assert_eq!(labels, ["1", "751", "1.5k", "2.25k", "3k", "12k", "0.5"]);
+    }
 
     #[test]
     fn a_falling_curve_is_drawn_from_top_left_to_bottom_right() {
