@@ -1,7 +1,9 @@
-//! candle's f32 matmul at the shapes of the `tiny` network's linear layers (rows = tokens of a batch,
-//! `k` → `n` features): GFLOP/s per shape, forward (`x·Wᵀ`) and the two backward products
-//! (`dy·W`, `dyᵀ·x`), median of 20, and `dW` as candle's backward computes it (`(xᵀ·dy)ᵀ` made
-//! contiguous). `bench_matmul_torch.py` next to this file runs the same shapes. Where the CPU has
+//! f32 matmul at the shapes of the `tiny` network's linear layers (rows = tokens of a batch, `k` → `n`
+//! features): GFLOP/s per shape of the forward (`x·Wᵀ`) and the two backward products (`dy·W`,
+//! `dyᵀ·x`), median of 20, through candle's matmul (gemm's own threading; `dW` as candle's backward
+//! computes it, `(xᵀ·dy)ᵀ` made contiguous) and through [`tssr_kernels::matmul::linear`] (what the
+//! network runs: split over rayon by rows). `bench_matmul_torch.py` next to this file runs the same
+//! shapes in PyTorch. Where the CPU has
 //! AVX512-BF16, a second table: [`tssr_kernels::matmul::linear`] in f32 and in bf16, alternating,
 //! on each of the three products alone (forward `x·Wᵀ`, `dx = dy·W`, `dW = dyᵀ·x`, the operand
 //! layouts its backward uses) and forward + backward through candle's graph (a product with `dy`, a
@@ -35,28 +37,31 @@ fn main() -> Result<()> {
     };
     let dev = Device::Cpu;
     println!(
-        "{:>6} {:>5} {:>5} | {:>9} {:>9} {:>9} {:>9} | GF/s fwd, dx, dW, (xᵀdy)ᵀ",
-        "rows", "k", "n", "fwd ms", "dx ms", "dW ms", "(xᵀdy)ᵀ"
+        "{:>6} {:>5} {:>5} | {:>23} {:>23} {:>23} | GF/s: candle / linear",
+        "rows", "k", "n", "fwd x·Wᵀ", "dx = dy·W", "dW"
     );
     for &m in &rows {
         for (k, n) in [(128, 128), (128, 512), (512, 128), (128, 128 * 3)] {
             let x = Tensor::randn(0f32, 1.0, (m, k), &dev)?;
             let w = Tensor::randn(0f32, 1.0, (n, k), &dev)?;
             let dy = Tensor::randn(0f32, 1.0, (m, n), &dev)?;
-            let fwd = median_ms(|| x.matmul(&w.t()?).map(|_| ()))?;
-            let dx = median_ms(|| dy.matmul(&w).map(|_| ()))?;
-            let dw = median_ms(|| dy.t()?.matmul(&x).map(|_| ()))?;
-            // What candle's backward of `x·Wᵀ` computes: the gradient of the `Wᵀ` view, `xᵀ·dy`
-            // `[k, n]`, then copied into W's `[n, k]` layout.
-            let dwt = median_ms(|| x.t()?.matmul(&dy)?.t()?.contiguous().map(|_| ()))?;
+            let (wt, dyt, xt) = (w.t()?, dy.t()?, x.t()?);
+            // candle's matmul (gemm's own threading): the forward, `dx`, and `dW` as candle's
+            // backward of `x·Wᵀ` computes it (the gradient of the `Wᵀ` view, `xᵀ·dy` `[k, n]`,
+            // copied into W's `[n, k]` layout); then the same three through `linear` (f32, split
+            // over rayon by rows), which is what the network runs. Alternating, product by product.
+            let runs: [[&dyn Fn() -> Result<()>; 2]; 3] = [
+                [&|| x.matmul(&wt).map(|_| ()), &|| linear(&x, &w).map(|_| ())],
+                [&|| dy.matmul(&w).map(|_| ()), &|| linear(&dy, &wt).map(|_| ())],
+                [&|| xt.matmul(&dy)?.t()?.contiguous().map(|_| ()), &|| linear(&dyt, &xt).map(|_| ())],
+            ];
             let gf = |ms: f64| 2.0 * (m * k * n) as f64 / ms / 1e6;
-            println!(
-                "{m:>6} {k:>5} {n:>5} | {fwd:>9.3} {dx:>9.3} {dw:>9.3} {dwt:>9.3} | {:>6.1} {:>6.1} {:>6.1} {:>6.1}",
-                gf(fwd),
-                gf(dx),
-                gf(dw),
-                gf(dwt)
-            );
+            let mut cols = Vec::new();
+            for [candle, ours] in &runs {
+                let (a, b) = (median_ms(candle)?, median_ms(ours)?);
+                cols.push(format!("{:>6.1} / {:>6.1} ({:.2}x)", gf(a), gf(b), a / b));
+            }
+            println!("{m:>6} {k:>5} {n:>5} | {}", cols.join(" "));
         }
     }
     if !bf16_supported() {

@@ -1,7 +1,8 @@
 //! Matrix products, in one of two precisions chosen once per process ([`set_precision`]):
 //!
-//! - [`Precision::F32`] (the default, and the oracle): the `gemm` crate's f32 kernels, through
-//!   candle for the linear layers.
+//! - [`Precision::F32`] (the default, and the oracle): the `gemm` crate's f32 kernels, single-threaded
+//!   per tile in the attention kernel, in parallel for the linear layers ([`linear`]; weight
+//!   gradients split into blocks over rayon's pool, the rest with gemm's own threading).
 //! - [`Precision::Bf16`], on CPUs with AVX512-BF16 (AMD Zen 4 and later, Intel Cooper Lake, Sapphire
 //!   Rapids and later): both operands rounded to bf16, products summed in f32, results in f32 —
 //!   the mixed precision of PyTorch's `torch.autocast("cpu", dtype=torch.bfloat16)` for matmuls,
@@ -106,18 +107,17 @@ pub(crate) fn matmul(dst: MatMut, a: Mat, b: Mat, alpha: f32, accumulate: bool) 
     f32::matmul(dst, a, b, alpha, accumulate)
 }
 
-/// `x · wᵀ` for `x` `[rows, d_in]` and `w` `[d_out, d_in]`: a linear layer's product. In f32,
-/// candle's matmul (and its backward); in bf16 on the CPU, [`LinearBf16`] with its own backward,
-/// whose two products are bf16 too.
+/// `x · wᵀ` for `x` `[rows, d_in]` and `w` `[d_out, d_in]`: a linear layer's product. On the CPU,
+/// [`Linear`] in the process's [`precision`], with its own backward (both of whose products are in
+/// that precision too); elsewhere (CUDA, other dtypes or ranks), candle's matmul and its backward.
 pub fn linear(x: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
-    let bf16 = precision() == Precision::Bf16
-        && matches!(x.device(), Device::Cpu)
+    let own = matches!(x.device(), Device::Cpu)
         && x.dtype() == DType::F32
         && w.dtype() == DType::F32
         && x.rank() == 2
         && w.rank() == 2;
-    if bf16 {
-        return x.apply_op2(w, LinearBf16);
+    if own {
+        return x.apply_op2(w, Linear(precision()));
     }
     x.matmul(&w.t()?)
 }
@@ -131,32 +131,42 @@ fn mat<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<Mat<'a>> {
     Ok(Mat { data, offset: l.start_offset(), rows, cols, rs, cs })
 }
 
-/// `a · b` as a new row-major `[a.rows, b.cols]` vector, in bf16, in parallel.
-#[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
-fn product(a: Mat, b: Mat) -> candle_core::Result<Vec<f32>> {
+/// `a · b` as a new row-major `[a.rows, b.cols]` vector, in parallel, in precision `p`.
+fn product(p: Precision, a: Mat, b: Mat) -> candle_core::Result<Vec<f32>> {
     if a.cols != b.rows {
         candle_core::bail!("linear: [{}, {}] · [{}, {}]", a.rows, a.cols, b.rows, b.cols);
     }
+    if !a.in_bounds() || !b.in_bounds() {
+        candle_core::bail!("linear: an operand view reaches outside its storage");
+    }
     let len = a.rows * b.cols;
     let mut v: Vec<f32> = Vec::with_capacity(len);
-    #[cfg(target_arch = "x86_64")]
-    bf16::par_matmul(&mut v.spare_capacity_mut()[..len], a, b);
-    #[cfg(not(target_arch = "x86_64"))]
-    candle_core::bail!("bf16 matrix products need x86-64");
-    // SAFETY: `par_matmul` wrote all `len` values (it stores every element of its destination).
-    #[allow(unreachable_code)]
-    unsafe {
-        v.set_len(len)
-    };
+    let dst = &mut v.spare_capacity_mut()[..len];
+    match p {
+        Precision::F32 => f32::par_matmul(dst, a, b),
+        #[cfg(target_arch = "x86_64")]
+        Precision::Bf16 => bf16::par_matmul(dst, a, b),
+        #[cfg(not(target_arch = "x86_64"))]
+        Precision::Bf16 => candle_core::bail!("bf16 matrix products need x86-64"),
+    }
+    // SAFETY: both `par_matmul`s write all `len` values (they store every element of their
+    // destination).
+    unsafe { v.set_len(len) };
     Ok(v)
 }
 
-/// `y = x wᵀ` with bf16 operands and f32 sums; backward `dx = dy w`, `dw = dyᵀ x`, both the same way.
-struct LinearBf16;
+/// `y = x wᵀ` in precision `.0` (bf16: operands rounded, f32 sums); backward `dx = dy w`,
+/// `dw = dyᵀ x`, both the same way. Owning the backward puts the weight gradient on [`product`]'s
+/// split and writes it in `w`'s layout, where candle's matmul backward computes `(xᵀ dy)ᵀ` and
+/// copies it out of the transposed layout.
+struct Linear(Precision);
 
-impl CustomOp2 for LinearBf16 {
+impl CustomOp2 for Linear {
     fn name(&self) -> &'static str {
-        "tssr-linear-bf16"
+        match self.0 {
+            Precision::F32 => "tssr-linear-f32",
+            Precision::Bf16 => "tssr-linear-bf16",
+        }
     }
 
     fn cpu_fwd(
@@ -167,7 +177,7 @@ impl CustomOp2 for LinearBf16 {
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (x, w) = (mat(s1, l1)?, mat(s2, l2)?);
-        Ok((CpuStorage::F32(product(x, w.t())?), Shape::from((x.rows, w.rows))))
+        Ok((CpuStorage::F32(product(self.0, x, w.t())?), Shape::from((x.rows, w.rows))))
     }
 
     fn bwd(
@@ -184,11 +194,11 @@ impl CustomOp2 for LinearBf16 {
         let (candle_core::Storage::Cpu(gs), candle_core::Storage::Cpu(xs), candle_core::Storage::Cpu(ws)) =
             (&*gs, &*xs, &*ws)
         else {
-            candle_core::bail!("linear: bf16 backward off the CPU")
+            candle_core::bail!("linear: backward off the CPU")
         };
         let (g, xm, wm) = (mat(gs, gl)?, mat(xs, xl)?, mat(ws, wl)?);
-        let dx = product(g, wm)?; // [rows, d_out] · [d_out, d_in]
-        let dw = product(g.t(), xm)?; // [d_out, rows] · [rows, d_in]
+        let dx = product(self.0, g, wm)?; // [rows, d_out] · [d_out, d_in]
+        let dw = product(self.0, g.t(), xm)?; // [d_out, rows] · [rows, d_in]
         let dev = x.device();
         let dx = Tensor::from_vec(dx, (xm.rows, xm.cols), dev)?;
         let dw = Tensor::from_vec(dw, (wm.rows, wm.cols), dev)?;
@@ -202,39 +212,61 @@ mod tests {
     use crate::testing::{max_abs, max_abs_diff};
     use candle_core::Var;
 
-    /// The bf16 op against candle's f32 matmul: the forward equals the f32 product of the
-    /// bf16-rounded operands up to summation order; both gradients are the f32 ones within bf16's
-    /// rounding (2⁻⁹ relative per operand). Strided inputs (a transposed view) included.
-    #[test]
-    fn bf16_linear_matches_f32_forward_and_gradients() {
-        if !bf16_supported() {
-            eprintln!("SKIPPED: this CPU has no AVX512-BF16");
-            return;
-        }
+    /// `Linear(p)` on `x` `[rows, d_in]` (contiguous, then a transposed view) and `w` `[d_out, d_in]`:
+    /// its forward against `want(x, w)` within `fwd_tol`, both gradients against those of candle's
+    /// f32 matmul within `grad_tol` of the largest.
+    fn check_linear(
+        p: Precision,
+        (rows, d_in, d_out): (usize, usize, usize),
+        want: impl Fn(&Tensor, &Tensor) -> Tensor,
+        fwd_tol: f32,
+        grad_tol: f32,
+    ) {
         let dev = Device::Cpu;
         for transposed in [false, true] {
-            let x = Tensor::randn(0f32, 1.0, (301, 96), &dev).unwrap();
+            let x = Tensor::randn(0f32, 1.0, (rows, d_in), &dev).unwrap();
             let x = if transposed { x.t().unwrap().contiguous().unwrap().t().unwrap() } else { x };
             let x = Var::from_tensor(&x).unwrap();
-            let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (40, 96), &dev).unwrap()).unwrap();
-            let dy = Tensor::randn(0f32, 1.0, (301, 40), &dev).unwrap();
-            let round = |t: &Tensor| t.to_dtype(DType::BF16).unwrap().to_dtype(DType::F32).unwrap();
+            let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (d_out, d_in), &dev).unwrap()).unwrap();
+            let dy = Tensor::randn(0f32, 1.0, (rows, d_out), &dev).unwrap();
 
-            let y = x.apply_op2(&w, LinearBf16).unwrap();
-            let want = round(&x).matmul(&round(&w).t().unwrap()).unwrap();
-            assert!(max_abs_diff(&y, &want) < 1e-4, "forward: {}", max_abs_diff(&y, &want));
+            let y = x.apply_op2(&w, Linear(p)).unwrap();
+            let diff = max_abs_diff(&y, &want(&x, &w));
+            assert!(diff < fwd_tol, "{p} forward: {diff}");
 
             let g = (&y * &dy).unwrap().sum_all().unwrap().backward().unwrap();
             let y32 = x.matmul(&w.t().unwrap()).unwrap();
             let g32 = (&y32 * &dy).unwrap().sum_all().unwrap().backward().unwrap();
             for (v, what) in [(&x, "dx"), (&w, "dw")] {
                 let (a, b) = (g.get(v).unwrap(), g32.get(v).unwrap());
-                let scale = max_abs(b);
-                let diff = max_abs_diff(a, b);
-                assert!(diff < 2e-2 * scale, "{what}: {diff} (largest {scale})");
+                let (diff, scale) = (max_abs_diff(a, b), max_abs(b));
+                assert!(diff < grad_tol * scale, "{p} {what}: {diff} (largest {scale})");
                 assert_eq!(a.dims(), b.dims(), "{what}");
             }
         }
+    }
+
+    /// The bf16 op: the forward equals the f32 product of the bf16-rounded operands up to
+    /// summation order; both gradients are the f32 ones within bf16's rounding (2⁻⁹ relative per
+    /// operand).
+    #[test]
+    fn bf16_linear_matches_f32_forward_and_gradients() {
+        if !bf16_supported() {
+            eprintln!("SKIPPED: this CPU has no AVX512-BF16");
+            return;
+        }
+        let round = |t: &Tensor| t.to_dtype(DType::BF16).unwrap().to_dtype(DType::F32).unwrap();
+        let want = |x: &Tensor, w: &Tensor| round(x).matmul(&round(w).t().unwrap()).unwrap();
+        check_linear(Precision::Bf16, (301, 96, 40), want, 1e-4, 2e-2);
+    }
+
+    /// The f32 op against candle's matmul: forward and both gradients agree to f32 rounding, at
+    /// shapes large enough for the weight gradient to be split into blocks.
+    #[test]
+    fn f32_linear_matches_candle_forward_and_gradients() {
+        let want = |x: &Tensor, w: &Tensor| x.matmul(&w.t().unwrap()).unwrap();
+        check_linear(Precision::F32, (1001, 96, 200), want, 1e-4, 1e-5);
+        check_linear(Precision::F32, (3000, 200, 96), want, 1e-4, 1e-5);
     }
 
     #[test]
