@@ -105,6 +105,9 @@ pub(crate) fn par_matmul(dst: &mut [MaybeUninit<f32>], a: Mat, b: Mat) {
     let (m, n, k) = (a.rows, b.cols, a.cols);
     assert!(a.cols == b.rows && dst.len() == m * n, "matmul: {} values ← [{m}, {k}] · [{}, {n}]", dst.len(), b.rows);
     assert!(a.in_bounds() && b.in_bounds(), "matmul: an operand view out of bounds");
+    if m == 0 || n == 0 {
+        return;
+    }
     let dst = SharedDst(dst.as_mut_ptr().cast::<f32>());
     let by_rows = m >= n;
     let (len, align) = if by_rows { (m, ROW_ALIGN) } else { (n, COL_ALIGN) };
@@ -193,6 +196,7 @@ mod tests {
             out.into_iter().map(|x| unsafe { x.assume_init() }).collect::<Vec<f32>>()
         };
         for (m, k, n, transposed) in [
+            (0, 5, 3, false),
             (1, 5, 3, false),
             (37, 64, 19, false),
             (301, 96, 40, false),
