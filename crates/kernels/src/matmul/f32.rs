@@ -95,8 +95,8 @@ const MAX_BLOCK: usize = 512;
 /// (or of its columns, when it has more columns than rows: a layer that narrows, whose row blocks
 /// would each pack all of `x`), each block one single-threaded gemm call on a rayon task, with no
 /// barrier between tasks: there gemm's own threading, which meets all threads at a barrier after
-/// every block of B it packs, ran 1.1–1.6× slower at 600–1,800 rows on a 2-core AMD EPYC
-/// (docs/performance.md). The blocks depend on the shape only, and gemm's threading splits rows
+/// every block of B it packs, ran up to 1.4× slower (the 128 → 128 layers, and 600 rows) on a
+/// 2-core AMD EPYC (docs/performance.md). The blocks depend on the shape only, and gemm's threading splits rows
 /// without changing any sum, so the result is the same to the bit on any number of threads.
 ///
 /// # Panics
