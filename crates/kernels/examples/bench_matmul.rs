@@ -2,8 +2,8 @@
 //! features): GFLOP/s per shape of the forward (`x·Wᵀ`) and the two backward products (`dy·W`,
 //! `dyᵀ·x`), median of 20, through candle's matmul (gemm's own threading; `dW` as candle's backward
 //! computes it, `(xᵀ·dy)ᵀ` made contiguous) and through [`tssr_kernels::matmul::linear`] (what the
-//! network runs: split over rayon by rows). `bench_matmul_torch.py` next to this file runs the same
-//! shapes in PyTorch. Where the CPU has
+//! network runs: `dW` split into blocks over rayon, the rest on gemm's threading).
+//! `bench_matmul_torch.py` next to this file runs the same shapes in PyTorch. Where the CPU has
 //! AVX512-BF16, a second table: [`tssr_kernels::matmul::linear`] in f32 and in bf16, alternating,
 //! on each of the three products alone (forward `x·Wᵀ`, `dx = dy·W`, `dW = dyᵀ·x`, the operand
 //! layouts its backward uses) and forward + backward through candle's graph (a product with `dy`, a
@@ -53,8 +53,8 @@ fn main() -> Result<()> {
             let (wt, dyt, xt) = (w.t()?, dy.t()?, x.t()?);
             // candle's matmul (gemm's own threading): the forward, `dx`, and `dW` as candle's
             // backward of `x·Wᵀ` computes it (the gradient of the `Wᵀ` view, `xᵀ·dy` `[k, n]`,
-            // copied into W's `[n, k]` layout); then the same three through `linear` (f32, split
-            // over rayon by rows), which is what the network runs. Alternating, product by product.
+            // copied into W's `[n, k]` layout); then the same three through `linear` (f32), which
+            // is what the network runs. Alternating, product by product.
             let runs: [[&dyn Fn() -> Result<()>; 2]; 3] = [
                 [&|| x.matmul(&wt).map(|_| ()), &|| linear(&x, &w).map(|_| ())],
                 [&|| dy.matmul(&w).map(|_| ()), &|| linear(&dy, &wt).map(|_| ())],

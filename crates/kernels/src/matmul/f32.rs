@@ -96,8 +96,9 @@ const MAX_BLOCK: usize = 512;
 /// would each pack all of `x`), each block one single-threaded gemm call on a rayon task, with no
 /// barrier between tasks: there gemm's own threading, which meets all threads at a barrier after
 /// every block of B it packs, ran up to 1.4× slower (the 128 → 128 layers, and 600 rows) on a
-/// 2-core AMD EPYC (docs/performance.md). The blocks depend on the shape only, and gemm's threading splits rows
-/// without changing any sum, so the result is the same to the bit on any number of threads.
+/// 2-core AMD EPYC (docs/performance.md). The blocks depend on the shape only, and gemm's
+/// threading splits rows without changing any sum, so the result is the same to the bit on any
+/// number of threads.
 ///
 /// # Panics
 /// On mismatched sizes or operand views reaching outside their slices.
@@ -185,8 +186,8 @@ mod tests {
     }
 
     /// Split and unsplit shapes (many rows, one block, ragged last blocks of rows and of columns, a
-    /// transposed left operand as a weight gradient has it, k = 0) against the oracle, on pools of 1 and 3 threads, which agree
-    /// to the bit.
+    /// transposed left operand as a weight gradient has it, k = 0) against the oracle, on pools of
+    /// 1 and 3 threads, which agree to the bit.
     #[test]
     fn par_matmul_matches_the_oracle_on_any_thread_count() {
         let on = |threads: usize, a: Mat, b: Mat| {
