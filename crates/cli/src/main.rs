@@ -113,14 +113,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse(); // usage errors exit with 2
 
     // Read by rayon's global pool (not built yet: nothing has run in parallel) and by candle's
-    // matmul on every call, which, when it is unset, counts the physical cores by parsing
-    // /proc/cpuinfo each time (2,270 times in one `bench model` run at 100 faces while the linear
-    // layers still went through it): so it is always set, to rayon's own default without
-    // `--threads`.
+    // matmul, which without it uses the physical core count (counted once: vendor/README.md, 3).
     if let Some(n) = cli.threads {
-        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    } else if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
         std::env::set_var("RAYON_NUM_THREADS", n.to_string());
     }
     // candle runs its element-wise ops on a pool of its own whose idle workers spin (25,000 rounds)

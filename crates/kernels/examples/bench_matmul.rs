@@ -35,11 +35,6 @@ fn main() -> Result<()> {
         Some(list) => list.split(',').map(|s| s.parse().expect("rows: R1,R2,...")).collect(),
         None => vec![200, 600, 1800],
     };
-    // As the CLI does: candle's matmul parses /proc/cpuinfo on every call when this is unset.
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
-    }
     let dev = Device::Cpu;
     println!(
         "{:>6} {:>5} {:>5} | {:>23} {:>23} {:>23} | GF/s: candle / linear",
