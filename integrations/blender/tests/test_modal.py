@@ -64,9 +64,13 @@ def scenario():
     statuses = []
     status, end = op._status, op._end
 
+    shown = os.path.join(t.TMP, "step-shown")  # the wrapper below waits for it
+
     def _status(self, context):
         if self._job is not None:
             statuses.append(self._job.status())
+            if statuses[-1].startswith("step "):
+                open(shown, "w").close()
         return status(self, context)
 
     def _end(self, context):
@@ -89,10 +93,16 @@ def scenario():
     t.select_only(ico)
     objs = set(bpy.data.objects)
     t.prefs().threads = 1  # a core left for drawing (llvmpipe: the status bar redraws on the CPU)
-    # All the steps (no early stop), so that the status bar has steps to show on a fast machine too.
+    # All the steps (no early stop), and the process kept until the status bar has shown a step (or
+    # 120 s): the first frame on a fresh machine compiles llvmpipe's shaders and holds Blender's event
+    # loop for seconds, longer than the whole run, so timing alone would make this test flaky.
     wrapper = os.path.join(t.TMP, "tssr-all-steps")
     with open(wrapper, "w") as f:
-        f.write('#!/bin/sh\nexec "%s" "$@" --early-stop false\n' % t.TSSR)
+        f.write(
+            '#!/bin/sh\n"%s" "$@" --early-stop false\nrc=$?\ni=0\n'
+            'while [ ! -e "%s" ] && [ $i -lt 1200 ]; do sleep 0.1; i=$((i + 1)); done\nexit $rc\n'
+            % (t.TSSR, shown)
+        )
     os.chmod(wrapper, 0o755)
     t.prefs().binary = wrapper
     ret = yield from run_modal(record, faces=120, steps=8, candidates=1)
