@@ -203,6 +203,52 @@ fn train_resume_generate_and_eval() {
         assert!(!out.exists());
     }
 
+    // A box turned 20° about its up axis, sampled square to its footprint (--turn): the log says
+    // how far, and the saved steps are turned back with the mesh.
+    let (c, sn) = (20f64.to_radians().cos(), 20f64.to_radians().sin());
+    let mut obj = String::new();
+    for z in [0.0, 0.6] {
+        for (x, y) in [(-1.0, -0.5), (1.0, -0.5), (1.0, 0.5), (-1.0, 0.5)] {
+            obj += &format!("v {} {} {z}\n", c * x - sn * y, sn * x + c * y);
+        }
+    }
+    obj += "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\n";
+    obj += "f 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n";
+    let turned = d.join("turned.obj");
+    std::fs::write(&turned, obj).unwrap();
+    let (out, steps) = (d.join("t.obj"), d.join("t-steps"));
+    let o = tssr(&[
+        "generate",
+        "--checkpoint",
+        s(&ckpt),
+        "--input",
+        s(&turned),
+        "--up",
+        "z",
+        "--faces",
+        "6",
+        "--steps",
+        "2",
+        "--candidates",
+        "1",
+        "--early-stop",
+        "false",
+        "--turn",
+        "footprint",
+        "--out",
+        s(&out),
+        "--save-steps",
+        s(&steps),
+    ]);
+    let e = stderr(&o);
+    if o.status.success() {
+        assert!(e.contains("sampled turned 20.0° about the up axis"), "{e}");
+    } else {
+        assert!(e.contains("collapsed"), "{e}");
+    }
+    let o = tssr(&["generate", "--input", s(&turned), "--faces", "6", "--turn", "sideways", "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+
     // Eval on two held-out shapes writes the report.
     let rep = d.join("rep");
     let o = tssr(&[

@@ -22,6 +22,7 @@ pub mod pointcloud;
 pub use pointcloud::PointCloud;
 pub mod bvh;
 pub mod fit;
+pub mod footprint;
 pub mod io;
 pub mod metrics;
 pub mod orient;

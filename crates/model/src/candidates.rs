@@ -31,7 +31,7 @@ pub fn candidate_seed(seed: u64, k: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Run `sample` once per candidate of `opts` (each with its [`candidate_seed`]) and keep the result
+/// Run `sample` once per candidate `k` of `opts` (each with its [`candidate_seed`]) and keep the result
 /// whose unit-frame mesh (`unit`) is closest to `cloud`; ties keep the earlier candidate. The step
 /// reports go on to `on_step` numbered across the runs (candidate k's step j as step k·T + j of
 /// K·T, T = `steps_each`). With one candidate `sample` runs once, unscored, and nothing is chosen.
@@ -41,19 +41,19 @@ pub(crate) fn best_of<T>(
     steps_each: usize,
     cloud: &PointCloud,
     mut on_step: impl FnMut(&StepReport<'_>),
-    mut sample: impl FnMut(&SamplerOptions, &mut dyn FnMut(&StepReport<'_>)) -> Result<T>,
+    mut sample: impl FnMut(usize, &SamplerOptions, &mut dyn FnMut(&StepReport<'_>)) -> Result<T>,
     unit: impl Fn(&T) -> &Mesh,
 ) -> Result<(T, Option<Choice>)> {
     opts.check().map_err(|e| ModelError::Input(format!("sampler: {e}")))?;
     let k_all = opts.candidates;
     if k_all == 1 {
-        return Ok((sample(opts, &mut on_step)?, None));
+        return Ok((sample(0, opts, &mut on_step)?, None));
     }
     let mut best: Option<T> = None;
     let mut choice = Choice { kept: 0, distances: Vec::with_capacity(k_all) };
     for k in 0..k_all {
         let candidate = SamplerOptions { seed: candidate_seed(opts.seed, k), ..*opts };
-        let result = sample(&candidate, &mut |r: &StepReport<'_>| {
+        let result = sample(k, &candidate, &mut |r: &StepReport<'_>| {
             on_step(&StepReport { step: k * steps_each + r.step, steps: k_all * steps_each, ..*r })
         })?;
         // As many surface samples as the input has points; one sampling seed for every candidate.
@@ -99,7 +99,7 @@ mod tests {
             3,
             &cloud,
             |r| steps.push((r.step, r.steps)),
-            |o, hook| {
+            |_, o, hook| {
                 let k = seeds.len();
                 seeds.push(o.seed);
                 for j in 0..3 {
@@ -133,7 +133,7 @@ mod tests {
             5,
             &cloud,
             |r| steps.push((r.step, r.steps)),
-            |o, hook| {
+            |_, o, hook| {
                 runs += 1;
                 assert_eq!(o.seed, 0);
                 hook(&StepReport { step: 1, steps: 4, tokens: &[], masked: 0 });

@@ -15,10 +15,11 @@ use rand::seq::index::sample as sample_indices;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::fit::{fit_vertices, FitOptions, FitReport};
+use tssr_mesh::footprint::{turn_about_z, Footprint};
 use tssr_mesh::io::Input;
 use tssr_mesh::orient::{orient_faces_after, OrientReport};
 use tssr_mesh::pointcloud::sample_points;
-use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, TokenSeq, UpAxis, Vocab};
+use tssr_mesh::tokenizer::{detokenize, DecodeOptions, FaceCount, Frame, Normalization, TokenSeq, UpAxis, Vocab};
 use tssr_mesh::topology::keep_manifold_edges;
 use tssr_mesh::{geom, Mesh, PointCloud};
 
@@ -27,7 +28,7 @@ use crate::candidates::{best_of, Choice};
 use crate::checkpoint;
 use crate::config::{Config, RopeSemantics};
 use crate::error::{ModelError, Result};
-use crate::tssr::sampler::{SamplerOptions, StepReport};
+use crate::tssr::sampler::{SamplerOptions, StepReport, Turn};
 
 /// The model's conditioning for one input: its point cloud in the unit frame and the frame that maps
 /// the unit frame back onto the input.
@@ -37,6 +38,9 @@ pub struct Condition {
     pub cloud: PointCloud,
     /// The frame that maps the unit frame back onto the input's.
     pub frame: Frame,
+    /// The input seen from above in the unit frame (of the points whose bounding box made the
+    /// frame: the mesh's vertices, or every given point), for [`Condition::turned`].
+    pub footprint: Footprint,
 }
 
 impl Condition {
@@ -61,7 +65,7 @@ impl Condition {
         let keep = crate::nn::michelangelo::farthest_point_sampling(oversampled.cloud.points(), n);
         let pick = |v: &[[f32; 3]]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
         let cloud = PointCloud::new(pick(oversampled.cloud.points()), Some(pick(oversampled.cloud.normals())))?;
-        Ok(Condition { cloud, frame: oversampled.frame })
+        Ok(Condition { cloud, ..oversampled })
     }
 
     /// Sample `points` area-uniform points (with face normals) from `mesh`, read with up axis `up`.
@@ -69,7 +73,8 @@ impl Condition {
     pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
         let frame = Frame::fit(mesh, up)?;
         let unit = frame.mesh_to_unit(mesh)?;
-        Ok(Condition { cloud: sample_points(&unit, points, seed)?, frame })
+        let footprint = Footprint::of(unit.faces().iter().flatten().map(|&i| geom::to64(unit.vertices()[i as usize])));
+        Ok(Condition { cloud: sample_points(&unit, points, seed)?, frame, footprint })
     }
 
     /// Use a point cloud with normals (read with up axis `up`), normalised like a mesh's bounding box
@@ -108,7 +113,51 @@ impl Condition {
         let p = chosen.iter().map(|&i| geom::to32(frame.to_unit(geom::to64(cloud.points()[i])))).collect();
         // The normalisation is a translation and a uniform scale: normals only change axes.
         let nrm = chosen.iter().map(|&i| up.to_internal_f32(cloud.normals()[i])).collect();
-        Ok(Condition { cloud: PointCloud::new(p, Some(nrm))?, frame })
+        let footprint = Footprint::of(cloud.points().iter().map(|&q| frame.to_unit(geom::to64(q))));
+        Ok(Condition { cloud: PointCloud::new(p, Some(nrm))?, frame, footprint })
+    }
+
+    /// The condition turned by `−angle` about the up axis and normalised again as training shapes
+    /// are (the turned footprint's bounding box: centre to 0, longest side to 1).
+    pub fn turned(&self, angle: f64) -> Result<Turned> {
+        let normalization = Normalization::of_box(&self.footprint.turned_box(-angle))?;
+        let turn = |v: [f32; 3]| turn_about_z(geom::to64(v), -angle);
+        let points = self.cloud.points().iter().map(|&p| geom::to32(normalization.apply(turn(p)))).collect();
+        let normals = self.cloud.normals().iter().map(|&n| geom::to32(turn(n))).collect();
+        Ok(Turned { cloud: PointCloud::new(points, Some(normals))?, angle, normalization })
+    }
+
+    /// The view the candidate runs that turn ([`Turn::turns`]) take: turned square to the footprint
+    /// ([`Footprint::smallest_turn`]); `None` when no run turns or the footprint already is square.
+    pub fn turned_view(&self, turn: Turn) -> Result<Option<Turned>> {
+        let angle = match turn {
+            Turn::None => return Ok(None),
+            Turn::Footprint | Turn::Alternate => self.footprint.smallest_turn(),
+        };
+        if angle == 0.0 {
+            return Ok(None);
+        }
+        self.turned(angle).map(Some)
+    }
+}
+
+/// A [`Condition`]'s cloud turned by `−angle` about the up axis into a unit frame of its own
+/// ([`Condition::turned`]).
+#[derive(Clone, Debug)]
+pub struct Turned {
+    /// The model's input points with normals, in the turned unit frame.
+    pub cloud: PointCloud,
+    /// The turn (radians, counter-clockwise about the up axis) that maps the turned frame's axes
+    /// back onto the condition's.
+    pub angle: f64,
+    /// The turned frame's normalisation (of the turned points in the condition's unit frame).
+    pub normalization: Normalization,
+}
+
+impl Turned {
+    /// A mesh in the turned unit frame, in the condition's unit frame.
+    pub fn back(&self, mesh: &Mesh) -> Result<Mesh> {
+        Ok(mesh.map_vertices(|q| geom::to32(turn_about_z(self.normalization.invert(geom::to64(q)), self.angle)))?)
     }
 }
 
@@ -119,7 +168,8 @@ pub struct Generation {
     pub asked: FaceCount,
     /// The sampler's tokens: 9N for TSSR, up to 9N for the AR baseline (it may stop at [EOS]).
     pub tokens: TokenSeq,
-    /// The decoded (welded) mesh in the unit frame, z up.
+    /// The decoded (welded) mesh in the unit frame, z up (for a run that saw the input turned,
+    /// [`SamplerOptions::turn`], turned back: then off the decoder's grid).
     pub unit: Mesh,
     /// Faces dropped after decoding to keep every edge to at most two faces (with
     /// [`SamplerOptions::manifold`]).
@@ -130,6 +180,9 @@ pub struct Generation {
     pub orient: Option<OrientReport>,
     /// Which candidate was kept and how close each came (with [`SamplerOptions::candidates`] > 1).
     pub choice: Option<Choice>,
+    /// The turn about the up axis (radians) the kept run saw the input at ([`SamplerOptions::turn`]):
+    /// 0 for the input as given. The tokens are in that turned frame.
+    pub turn: f64,
     /// The same mesh in the input's frame.
     pub mesh: Mesh,
 }
@@ -223,7 +276,11 @@ impl Model {
     ) -> Result<Generation> {
         self.check_faces(faces)?;
         let each = self.net.step_reports(opts);
-        let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| self.generate_once(cond, faces, o, hook);
+        let turned = cond.turned_view(opts.turn)?;
+        let once = |k: usize, o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| {
+            let view = turned.as_ref().filter(|_| opts.turn.turns(k));
+            self.generate_once(cond, view, faces, o, hook)
+        };
         let (generation, choice) = best_of(opts, each, &cond.cloud, on_step, once, |g: &Generation| &g.unit)?;
         if !opts.orient {
             return Ok(Generation { choice, ..generation });
@@ -233,15 +290,18 @@ impl Model {
         Ok(Generation { unit, mesh, orient: Some(orient), choice, ..generation })
     }
 
-    /// One run of [`Model::generate`] with `opts`' own seed, not yet oriented.
+    /// One run of [`Model::generate`] with `opts`' own seed, on `cond` as given or on its `turned`
+    /// view (the mesh then turned back), not yet oriented.
     fn generate_once(
         &self,
         cond: &Condition,
+        turned: Option<&Turned>,
         faces: FaceCount,
         opts: &SamplerOptions,
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Generation> {
-        let tokens = self.net.sample_tokens(&cond.cloud, faces, opts, on_step)?;
+        let cloud = turned.map_or(&cond.cloud, |t| &t.cloud);
+        let tokens = self.net.sample_tokens(cloud, faces, opts, on_step)?;
         let decoded = self.decode(tokens.as_slice(), opts.decode_options());
         let (unit, non_manifold_dropped) = match opts.manifold {
             true => keep_manifold_edges(&decoded),
@@ -250,13 +310,18 @@ impl Model {
         let (unit, fit) = match opts.fit > 0.0 {
             true => {
                 let fit = FitOptions::for_bins(self.config().bins, opts.fit);
-                let (fitted, report) = fit_vertices(&unit, &cond.cloud, &fit);
+                let (fitted, report) = fit_vertices(&unit, cloud, &fit);
                 (fitted, Some(report))
             }
             false => (unit, None),
         };
+        let (unit, turn) = match turned {
+            Some(t) => (t.back(&unit)?, t.angle),
+            None => (unit, 0.0),
+        };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, orient: None, choice: None, mesh })
+        let choice = None;
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, orient: None, choice, turn, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).
@@ -298,7 +363,8 @@ mod tests {
         let input = shape.map_vertices(|[x, y, z]| [100.0 + 10.0 * x, 10.0 * z - 50.0, 10.0 * y]).unwrap();
         let cond = Condition::from_mesh(&input, UpAxis::Y, m.config().points, 1).unwrap();
         assert_eq!(cond.cloud.len(), m.config().points);
-        let opts = SamplerOptions { steps: 3, ..Default::default() };
+        // Every candidate as given (a turned one fills its own turned cube: the test below).
+        let opts = SamplerOptions { steps: 3, turn: Turn::None, ..Default::default() };
         let g = m.generate(&cond, FaceCount::new(7).unwrap(), &opts, |_| {}).unwrap();
         assert_eq!(g.tokens.len(), 63);
         assert_eq!(g.faces_asked(), 7);
@@ -369,7 +435,7 @@ mod tests {
         let m = model();
         let cond = procedural_condition(&m, 6, 2);
         let faces = FaceCount::new(10).unwrap();
-        let one = SamplerOptions { steps: 2, seed: 5, candidates: 1, ..Default::default() };
+        let one = SamplerOptions { steps: 2, seed: 5, candidates: 1, turn: Turn::None, ..Default::default() };
         let four = SamplerOptions { candidates: 4, ..one };
         let mut reports = 0;
         let best = m.generate(&cond, faces, &four, |_| reports += 1).unwrap();
@@ -390,6 +456,77 @@ mod tests {
         assert_eq!(runs[0].tokens, m.generate(&cond, faces, &one, |_| {}).unwrap().tokens);
         let e = m.generate(&cond, faces, &SamplerOptions { candidates: 0, ..one }, |_| {}).unwrap_err();
         assert!(e.to_string().contains("candidates must be in 1..=64, got 0"), "{e}");
+    }
+
+    /// A box turned by `yaw` about z, with its points drawn with `seed`.
+    fn turned_box_condition(m: &Model, yaw: f64, seed: u64) -> Condition {
+        use tssr_mesh::shapes::{procedural, Family, ShapeOptions, Yaw};
+        let opts = ShapeOptions { families: vec![Family::Box], yaw: Yaw::None, ..Default::default() };
+        let shape = procedural(1, &opts).mesh;
+        let turned = shape.map_vertices(|v| geom::to32(turn_about_z(geom::to64(v), yaw))).unwrap();
+        Condition::from_mesh(&turned, UpAxis::Z, m.config().points, seed).unwrap()
+    }
+
+    #[test]
+    fn a_turned_view_is_square_to_its_footprint_and_turns_back_exactly() {
+        let m = model();
+        let cond = turned_box_condition(&m, 0.5, 4);
+        let angle = cond.footprint.smallest_turn();
+        assert!((angle - 0.5).abs() < 1e-4, "{angle}");
+        let view = cond.turned(angle).unwrap();
+        // The turned box is normalised as a training shape's: centre to 0, longest side 1, and the
+        // cloud lies in it.
+        let turned_box = cond.footprint.turned_box(-angle);
+        let unit_box = geom::Aabb::from_points([turned_box.min, turned_box.max].map(|c| view.normalization.apply(c)));
+        assert!((unit_box.longest_side() - 1.0).abs() < 1e-9 && unit_box.center().iter().all(|c| c.abs() < 1e-9));
+        assert!(view.cloud.points().iter().flatten().all(|c| c.abs() <= 0.5 + 1e-5));
+        // Normals turn with the points and stay unit length.
+        for (n, n0) in view.cloud.normals().iter().zip(cond.cloud.normals()) {
+            assert!((geom::norm(geom::to64(*n)) - geom::norm(geom::to64(*n0))).abs() < 1e-6);
+            assert!((n[2] - n0[2]).abs() < 1e-6);
+        }
+        // `back` maps the turned frame onto the condition's unit frame.
+        let tri = Mesh::new(view.cloud.points()[..3].to_vec(), vec![[0, 1, 2]]).unwrap();
+        let back = view.back(&tri).unwrap();
+        for (a, b) in back.vertices().iter().zip(&cond.cloud.points()[..3]) {
+            assert!((0..3).all(|k| (a[k] - b[k]).abs() < 1e-5), "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn turned_runs_land_on_the_input_and_alternate_runs_are_both_kinds() {
+        let m = model();
+        let faces = FaceCount::new(10).unwrap();
+        let cond = turned_box_condition(&m, 0.5, 4);
+        let plain = SamplerOptions { steps: 2, seed: 3, candidates: 1, ..Default::default() };
+        let turned = SamplerOptions { turn: Turn::Footprint, ..plain };
+        let as_given = m.generate(&cond, faces, &plain, |_| {}).unwrap();
+        let g = m.generate(&cond, faces, &turned, |_| {}).unwrap();
+        assert_eq!(as_given.turn, 0.0);
+        assert!((g.turn - 0.5).abs() < 1e-4, "{}", g.turn);
+        assert_eq!(g.tokens.len(), 90);
+        // `unit` is the mesh in the condition's unit frame, turned back from the turned frame's unit
+        // cube (which it fills, up to the vertex fit), and `mesh` the same in the input's frame.
+        let view = cond.turned(g.turn).unwrap();
+        let slack = plain.fit / f64::from(m.config().bins) + 1e-5;
+        for &v in g.unit.vertices() {
+            let q = view.normalization.apply(turn_about_z(geom::to64(v), -g.turn));
+            assert!(q.iter().all(|c| c.abs() <= 0.5 + slack), "{v:?} → {q:?}");
+        }
+        assert_eq!(g.mesh, cond.frame.mesh_from_unit(&g.unit).unwrap());
+        // Alternating: candidate 0 is the plain run, candidate 1 the turned run with its own seed.
+        let alt = SamplerOptions { turn: Turn::Alternate, candidates: 2, ..plain };
+        let best = m.generate(&cond, faces, &alt, |_| {}).unwrap();
+        let second = SamplerOptions { seed: crate::candidates::candidate_seed(3, 1), ..turned };
+        let runs = [as_given, m.generate(&cond, faces, &second, |_| {}).unwrap()];
+        let kept = best.choice.as_ref().expect("a choice").kept;
+        assert_eq!(best.tokens, runs[kept].tokens);
+        assert_eq!(best.turn, runs[kept].turn);
+        // A footprint already square to the axes turns nothing: the same run as given.
+        let square = turned_box_condition(&m, 0.0, 4);
+        let a = m.generate(&square, faces, &plain, |_| {}).unwrap();
+        let b = m.generate(&square, faces, &turned, |_| {}).unwrap();
+        assert_eq!((a.tokens, a.mesh, b.turn), (b.tokens, b.mesh, 0.0));
     }
 
     #[test]

@@ -47,13 +47,13 @@ pub use eval::{
     ceiling, evaluate, folder_cases, procedural_cases, summarize, trained_distribution, Case, EvalOptions,
     FaceStrategy, GridOffsets, HeldOut, Outcome, Row, Summary,
 };
-pub use infer::{Condition, Generation, Model};
+pub use infer::{Condition, Generation, Model, Turned};
 pub use params::{parameter_counts, parameter_shapes};
 pub use train::loss::{StepLosses, Validation};
 pub use train::optim::{AdamWConfig, Cooldown};
 pub use train::run_dir::{LogLine, RunDir};
 pub use train::schedule::{Schedule, ScheduleChange};
 pub use train::trainer::{TrainSettings, Trainer};
-pub use tssr::sampler::{InvalidOption, Method, SamplerOptions, StepReport};
+pub use tssr::sampler::{InvalidOption, Method, SamplerOptions, StepReport, Turn};
 pub use tssr::TrainOptions;
 pub use tssr_kernels as kernels;

@@ -163,6 +163,7 @@ impl Model {
         info.set_item("vertices_fitted", generation.fit.map(|f| f.vertices_moved))?;
         info.set_item("faces_turned", generation.orient.map(|o| o.faces_turned))?;
         set_choice(&info, generation.choice.as_ref())?;
+        info.set_item("turn_degrees", generation.turn.to_degrees())?;
         info.set_item("seconds", ran.seconds)?;
         info.set_item("seed", opts.seed)?;
         Ok((mesh_arrays(py, generation.mesh), tokens_array(py, &generation.tokens), info))

@@ -12,7 +12,7 @@ use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
 use pyo3::prelude::*;
-use tssr_model::{Method, StepReport};
+use tssr_model::{Method, StepReport, Turn};
 
 use crate::errors::{bug, invalid};
 
@@ -27,7 +27,7 @@ impl Options {
     #[pyo3(signature = (
         *, steps=None, sigma=None, temperature=None, method=String::from("hybrid"), remask_invalid=None,
         face_grammar=None, early_stop=None, top_k=0, weld=None, manifold_weld=None, manifold=None, fit=None,
-        orient=None, candidates=None, seed=0
+        orient=None, candidates=None, turn=None, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -45,6 +45,7 @@ impl Options {
         fit: Option<f64>,
         orient: Option<bool>,
         candidates: Option<usize>,
+        turn: Option<String>,
         seed: u64,
     ) -> PyResult<Self> {
         let method = match method.replace('_', "-").as_str() {
@@ -55,6 +56,15 @@ impl Options {
                 return Err(invalid(format!(
                     "method must be \"hybrid\", \"mask-only\" or \"released\", got {method:?}"
                 )))
+            }
+        };
+        let turn = match turn.as_deref() {
+            None => None,
+            Some("none") => Some(Turn::None),
+            Some("footprint") => Some(Turn::Footprint),
+            Some("alternate") => Some(Turn::Alternate),
+            Some(other) => {
+                return Err(invalid(format!("turn must be \"none\", \"footprint\" or \"alternate\", got {other:?}")))
             }
         };
         // The tuned defaults; the release's for the released sampler (the CLI's).
@@ -77,6 +87,7 @@ impl Options {
             fit: fit.unwrap_or(d.fit),
             orient: orient.unwrap_or(d.orient),
             candidates: candidates.unwrap_or(d.candidates),
+            turn: turn.unwrap_or(d.turn),
         };
         // The CLI's ranges and messages, named as parameters.
         opts.check().map_err(|e| invalid(e.to_string()))?;

@@ -132,6 +132,24 @@ def test_candidates_keep_the_closest_and_say_so(model, barrel):
         assert np.array_equal(one.metadata["tokens"], md["tokens"]), "candidate 0 is the one-run answer"
 
 
+def test_turn_reaches_the_sampler_and_says_how_far(model, barrel):
+    kw = dict(seed=2, steps=2, candidates=1)
+    given = model.generate(barrel, 20, turn="none", **kw)
+    assert given.metadata["turn_degrees"] == 0.0
+    # The barrel turned 17° about its up axis (y): no longer square to its footprint.
+    a = np.radians(17.0)
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]], dtype=np.float32)
+    mesh = tssr.read_mesh(barrel)
+    turned_barrel = (mesh.vertices @ rot.T, mesh.faces)
+    turned = model.generate(turned_barrel, 20, turn="footprint", **kw)
+    assert 0.0 < turned.metadata["turn_degrees"] < 90.0
+    assert model.generate(turned_barrel, 20, turn="none", **kw).metadata["turn_degrees"] == 0.0
+    with pytest.raises(ValueError, match='turn must be "none", "footprint" or "alternate", got "sideways"'):
+        model.generate(barrel, 20, turn="sideways", **kw)
+    with pytest.raises(TypeError, match="turn must be a string"):
+        model.generate(barrel, 20, turn=1, **kw)
+
+
 def test_orient_rewinds_faces_and_moves_no_vertex(model, barrel):
     kw = dict(seed=4, steps=3, candidates=1)
     raw = model.generate(barrel, 30, orient=False, **kw)

@@ -162,13 +162,15 @@ def check_result(new, src, asked, active=True):
     assert meta["source"] == src.name and meta["faces_asked"] == asked and meta["faces"] == n
     # The answer lands on the input: inside the cube of its longest side around its centre (the
     # model's normalised frame), in world space: a wrong axis or a missing inverse would leave it.
+    # A candidate sampled turned about the up axis (world z; `--turn`, whose default alternates)
+    # fills its own turned cube, whose corners reach √2/2 of a side out horizontally.
     pts, _ = evaluated_world_vertices(src)
     lo, hi = bbox(pts)
     centre = [(a + b) / 2 for a, b in zip(lo, hi)]
     side = max(b - a for a, b in zip(lo, hi))
     for p in world_vertices(obj):
-        for i in range(3):
-            assert abs(p[i] - centre[i]) <= 0.55 * side, "vertex %s outside the input's frame" % (p,)
+        for i, reach in enumerate((0.75, 0.75, 0.55)):
+            assert abs(p[i] - centre[i]) <= reach * side, "vertex %s outside the input's frame" % (p,)
     return obj
 
 

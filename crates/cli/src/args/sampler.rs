@@ -1,7 +1,7 @@
 //! The sampler's flags (method.md §5), shared by generate, eval and demo.
 
 use anyhow::Result;
-use tssr_model::{Method, SamplerOptions};
+use tssr_model::{Method, SamplerOptions, Turn};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MethodArg {
@@ -72,6 +72,42 @@ pub struct SamplerArgs {
     /// points (Chamfer distance); costs as many sampler runs [default: 3; 1 with --method released].
     #[arg(long, value_name = "K", value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..=SamplerOptions::MAX_CANDIDATES as u64), |v| v as usize))]
     pub candidates: Option<usize>,
+    /// Which candidates see the input turned about the up axis so that the smallest rectangle
+    /// holding it, seen from above, is square to the axes (as the training shapes are; the mesh is
+    /// turned back): none, footprint (every one) or alternate (the 2nd, 4th, …).
+    #[arg(long, value_enum, default_value_t = TurnArg::from(SamplerOptions::default().turn))]
+    pub turn: TurnArg,
+}
+
+/// [`Turn`] on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TurnArg {
+    /// Every run sees the input as given.
+    None,
+    /// Every run sees the input turned square to its footprint.
+    Footprint,
+    /// The candidates alternate: as given, turned, as given, …
+    Alternate,
+}
+
+impl From<Turn> for TurnArg {
+    fn from(t: Turn) -> TurnArg {
+        match t {
+            Turn::None => TurnArg::None,
+            Turn::Footprint => TurnArg::Footprint,
+            Turn::Alternate => TurnArg::Alternate,
+        }
+    }
+}
+
+impl From<TurnArg> for Turn {
+    fn from(t: TurnArg) -> Turn {
+        match t {
+            TurnArg::None => Turn::None,
+            TurnArg::Footprint => Turn::Footprint,
+            TurnArg::Alternate => Turn::Alternate,
+        }
+    }
 }
 
 impl SamplerArgs {
@@ -98,6 +134,7 @@ impl SamplerArgs {
             fit: self.fit,
             orient: self.orient,
             candidates: self.candidates.unwrap_or(d.candidates),
+            turn: self.turn.into(),
         };
         // The ranges clap cannot check (σ, τ and the fit are floats), with the flag's name.
         opts.check().map_err(|e| anyhow::anyhow!("--{} {}", e.name.replace('_', "-"), e.problem))?;

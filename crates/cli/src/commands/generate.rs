@@ -116,7 +116,7 @@ pub fn run(a: Args) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.input.display()))?;
 
     let bar = super::step_bar(&model, &opts);
-    let mut steps: Vec<Vec<u32>> = Vec::new();
+    let mut steps: Vec<(usize, Vec<u32>)> = Vec::new(); // (step across the candidates, tokens)
     let mut ran = 0;
     let keep_steps = a.save_steps.is_some();
     let start = Instant::now();
@@ -124,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
         super::advance(&bar, r);
         ran += 1;
         if keep_steps {
-            steps.push(r.tokens.to_vec());
+            steps.push((r.step, r.tokens.to_vec()));
         }
     })?;
     bar.finish_and_clear();
@@ -139,8 +139,16 @@ pub fn run(a: Args) -> Result<()> {
     );
     if let Some(dir) = &a.save_steps {
         super::create_dir(dir)?;
-        for (k, tokens) in steps.iter().enumerate() {
-            let m = cond.frame.mesh_from_unit(&model.decode(tokens, opts.decode_options()))?;
+        // A candidate that saw the input turned (--turn) has its steps turned back.
+        let turned = cond.turned_view(opts.turn)?;
+        let per_candidate = model.step_reports(&opts) / opts.candidates;
+        for (k, (step, tokens)) in steps.iter().enumerate() {
+            let unit = model.decode(tokens, opts.decode_options());
+            let unit = match &turned {
+                Some(t) if opts.turn.turns(step / per_candidate) => t.back(&unit)?,
+                _ => unit,
+            };
+            let m = cond.frame.mesh_from_unit(&unit)?;
             if !m.is_empty() {
                 write_mesh(&dir.join(format!("step-{k:03}.obj")), &m)?;
             }
@@ -157,7 +165,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let topo = topology(out);
     eprintln!(
-        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{}{}{} \
+        "{} → {}: {} faces generated in {} step{} ({seconds:.1} s), {} after welding within {} bin(s){}{}{}{}{} \
          ({} vertices, {} non-manifold edges, {} boundary edges{})",
         a.input.display(),
         a.out.display(),
@@ -180,6 +188,10 @@ pub fn run(a: Args) -> Result<()> {
         },
         super::orient_note(generation.orient.as_ref()),
         super::choice_note(generation.choice.as_ref()),
+        match generation.turn {
+            0.0 => String::new(),
+            t => format!(", sampled turned {:.1}° about the up axis (square to its footprint)", t.to_degrees()),
+        },
         out.num_vertices(),
         topo.non_manifold_edges,
         topo.boundary_edges,

@@ -232,7 +232,7 @@ impl Model {
         on_step: impl FnMut(&StepReport<'_>),
     ) -> Result<Edit> {
         let each = self.network().step_reports(opts);
-        let once = |o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| {
+        let once = |_: usize, o: &SamplerOptions, hook: &mut dyn FnMut(&StepReport<'_>)| {
             self.edit_once(cond, kept, cells, new_faces, o, hook)
         };
         let (edit, choice) = best_of(opts, each, &cond.cloud, on_step, once, |e: &Edit| &e.unit)?;

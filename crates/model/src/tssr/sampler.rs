@@ -101,6 +101,40 @@ pub struct SamplerOptions {
     /// run. Costs as many sampler runs. Settings stored before it existed read as 1.
     #[serde(default = "one")]
     pub candidates: usize,
+    /// Which candidates see the input turned about the up axis, square to its footprint
+    /// ([`Turn`]; an addition, [`Turn::None`] = every one as given; generation only, edits see the
+    /// input as given). Settings stored before it existed read as none.
+    #[serde(default)]
+    pub turn: Turn,
+}
+
+/// Which runs see the input turned about the up axis so that the smallest rectangle holding it,
+/// seen from above, is square to the axes ([`tssr_mesh::footprint::Footprint::smallest_turn`]),
+/// as the training shapes' walls are (procedural shapes turned by quarter turns, meshes modelled
+/// square to the axes): an addition for inputs at any yaw. Such a run samples in the turned frame
+/// and its mesh is turned back; a footprint already square to the axes turns nothing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Turn {
+    /// Every run sees the input as given.
+    #[default]
+    None,
+    /// Every run sees the input turned.
+    Footprint,
+    /// The candidates alternate: the first (and every other) as given, the second (and every
+    /// other) turned; the one closest to the input points is kept, as always.
+    Alternate,
+}
+
+impl Turn {
+    /// Whether candidate `k` (from 0) sees the input turned.
+    pub fn turns(self, k: usize) -> bool {
+        match self {
+            Turn::None => false,
+            Turn::Footprint => true,
+            Turn::Alternate => k % 2 == 1,
+        }
+    }
 }
 
 fn one() -> usize {
@@ -166,6 +200,12 @@ impl Default for SamplerOptions {
             // on 2 cores (AMD EPYC): the best F1 within the ≤ 1 s aim; 2 candidates at σ 0.2 gave
             // 0.616 / 0.602 / 0.591 (weights/README.md, sampler settings).
             candidates: 3,
+            // Candidates 0 and 2 as given, 1 turned square to its footprint, on 128 validation shapes
+            // (stage-19 model, sampler seeds 0 / 1 / 2): quarter-turn yaw median F1 0.765 / 0.745 /
+            // 0.777 (none) → 0.766 / 0.754 / 0.785 (mean 0.744 / 0.744 / 0.752 → 0.746 / 0.746 /
+            // 0.758); every candidate turned lost there (0.750 / 0.726 / 0.771). Free yaw (seed 0):
+            // 0.518 → 0.750 (every one turned: 0.762) (weights/README.md, sampler settings).
+            turn: Turn::Alternate,
         }
     }
 }
@@ -636,6 +676,7 @@ mod tests {
                     fit: 0.0,
                     orient: false,
                     candidates: 1,
+                    turn: Turn::None,
                 };
                 let mut seen = Vec::new();
                 let out =

@@ -168,6 +168,12 @@ def _opt_bool(value: Any, name: str) -> Optional[bool]:
     raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
 
 
+def _opt_str(value: Any, name: str) -> Optional[str]:
+    if value is None or isinstance(value, str):
+        return value
+    raise TypeError(f"{name} must be a string, got {type(value).__name__}")
+
+
 def _path(p: Any, name: str = "path") -> str:
     try:
         return os.fsdecode(os.fspath(p))
@@ -282,6 +288,7 @@ def _options(
     face_grammar: Any,
     early_stop: Any,
     top_k: Any,
+    turn: Any = None,
 ) -> _tssr.SamplerOptions:
     """The sampler keywords of :meth:`Model.generate`, :meth:`Model.inpaint` and
     :meth:`Model.complete`, checked (the CLI's messages) as native sampler options."""
@@ -302,6 +309,7 @@ def _options(
         fit=_opt_float(fit, "fit"),
         orient=_opt_bool(orient, "orient"),
         candidates=_opt_int(candidates, "candidates", 1, _tssr.MAX_CANDIDATES),
+        turn=_opt_str(turn, "turn"),
         seed=_int(seed, "seed", 0, _U64_MAX),
     )
 
@@ -335,7 +343,7 @@ class Mesh:
         metadata: what made the mesh; for :meth:`Model.generate`: ``faces_asked``,
             ``faces_generated``, ``steps`` (run), ``non_manifold_dropped``, ``vertices_fitted``
             (``None`` with ``fit=0``), ``candidate`` and ``candidate_distances`` (``None`` with one
-            candidate), ``seconds``, ``seed`` and ``tokens`` (``(N, 9) uint32``,
+            candidate), ``turn_degrees``, ``seconds``, ``seed`` and ``tokens`` (``(N, 9) uint32``,
             the sampler's output); for :meth:`Model.inpaint` and
             :meth:`Model.complete`: see there.
 
@@ -447,6 +455,7 @@ class Model:
         fit: Optional[float] = None,
         orient: Optional[bool] = None,
         candidates: Optional[int] = None,
+        turn: Optional[str] = None,
         remask_invalid: Optional[bool] = None,
         face_grammar: Optional[bool] = None,
         early_stop: Optional[bool] = None,
@@ -486,6 +495,11 @@ class Model:
                 (Chamfer distance); costs as many runs (default 3; 1 with ``method="released"``).
                 ``metadata["candidate"]`` says which was kept (from 0),
                 ``metadata["candidate_distances"]`` each one's distance.
+            turn: which candidates see the source turned about its up axis so that the smallest
+                rectangle holding it seen from above is square to the axes, as the training shapes
+                are (the mesh is turned back): ``"none"``, ``"footprint"`` (every one) or
+                ``"alternate"`` (the 2nd, 4th, ...); default ``"alternate"``. ``metadata["turn_degrees"]``
+                says how far the kept one was turned (0: as given).
             remask_invalid, face_grammar, early_stop: the hybrid sampler's additions to Algorithm 2
                 (default True each; see ``tssr generate --help``). With an AR checkpoint
                 ``face_grammar`` masks its logits to valid faces and makes it write exactly N.
@@ -512,7 +526,7 @@ class Model:
             steps=steps, seed=seed, temperature=temperature, sigma=sigma, method=method, weld=weld,
             manifold_weld=manifold_weld, manifold=manifold, fit=fit, orient=orient, candidates=candidates,
             remask_invalid=remask_invalid,
-            face_grammar=face_grammar, early_stop=early_stop, top_k=top_k,
+            face_grammar=face_grammar, early_stop=early_stop, top_k=top_k, turn=turn,
         )
         return _result(self._inner.generate(_source(source), n, options, **run))
 

@@ -65,6 +65,7 @@ class SamplerOptions:
         fit: Optional[float] = None,
         orient: Optional[bool] = None,
         candidates: Optional[int] = None,
+        turn: Optional[str] = None,
         seed: int = 0,
     ) -> SamplerOptions: ...
 
