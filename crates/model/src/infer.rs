@@ -73,7 +73,11 @@ impl Condition {
     pub fn from_mesh(mesh: &Mesh, up: UpAxis, points: usize, seed: u64) -> Result<Condition> {
         let frame = Frame::fit(mesh, up)?;
         let unit = frame.mesh_to_unit(mesh)?;
-        let footprint = Footprint::of(unit.faces().iter().flatten().map(|&i| geom::to64(unit.vertices()[i as usize])));
+        // Each vertex once (a face corner list repeats each ~6 times, and the hull sorts its input).
+        let mut used = vec![false; unit.num_vertices()];
+        unit.faces().iter().flatten().for_each(|&i| used[i as usize] = true);
+        let vertices = unit.vertices().iter().zip(used).filter(|&(_, u)| u);
+        let footprint = Footprint::of(vertices.map(|(&v, _)| geom::to64(v)));
         Ok(Condition { cloud: sample_points(&unit, points, seed)?, frame, footprint })
     }
 
@@ -320,8 +324,7 @@ impl Model {
             None => (unit, 0.0),
         };
         let mesh = cond.frame.mesh_from_unit(&unit)?;
-        let choice = None;
-        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, orient: None, choice, turn, mesh })
+        Ok(Generation { asked: faces, tokens, unit, non_manifold_dropped, fit, orient: None, choice: None, turn, mesh })
     }
 
     /// Detokenize any ids (e.g. an intermediate step with [MASK] left: those faces are dropped).

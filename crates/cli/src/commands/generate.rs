@@ -141,7 +141,7 @@ pub fn run(a: Args) -> Result<()> {
         super::create_dir(dir)?;
         // A candidate that saw the input turned (--turn) has its steps turned back.
         let turned = cond.turned_view(opts.turn)?;
-        let per_candidate = model.step_reports(&opts) / opts.candidates;
+        let per_candidate = model.network().step_reports(&opts);
         for (k, (step, tokens)) in steps.iter().enumerate() {
             let unit = model.decode(tokens, opts.decode_options());
             let unit = match &turned {
