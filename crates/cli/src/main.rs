@@ -62,6 +62,8 @@ enum Command {
     Validate(commands::validate::Args),
     /// A training checkpoint → a weights-only inference checkpoint.
     Export(commands::export::Args),
+    /// The element-wise mean of several checkpoints' weights (checkpoint averaging) → an inference checkpoint.
+    Average(commands::average::Args),
     /// The authors' released checkpoint folder → a tssr checkpoint (model commands also take the folder).
     Import(commands::import::Args),
     /// Tools for the released checkpoint: `replay` a fixture of the official code's outputs.
@@ -144,6 +146,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => commands::eval::run(*a),
         Command::Validate(a) => commands::validate::run(a),
         Command::Export(a) => commands::export::run(a),
+        Command::Average(a) => commands::average::run(a),
         Command::Import(a) => commands::import::run(a),
         Command::Official(o) => commands::official::run(o),
         Command::Info(a) => commands::info::run(a),

@@ -298,6 +298,20 @@ fn train_resume_generate_and_eval() {
     let o = tssr(&["validate", "--checkpoint", s(&ckpt), "--items", "1"]);
     assert!(!o.status.success() && stderr(&o).contains("--items must be at least 2"), "{}", stderr(&o));
 
+    // The mean of a checkpoint with itself is that checkpoint's network: it validates to the digit.
+    let avg = d.join("avg.safetensors");
+    let o = tssr(&["average", s(&ckpt), s(&ckpt), "--out", s(&avg)]);
+    assert!(o.status.success() && stderr(&o).contains("the mean of 2 checkpoints"), "{}", stderr(&o));
+    let o = tssr(&["validate", "--checkpoint", s(&avg), "--items", "2", "--json"]);
+    let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(w["own_clouds"], v["own_clouds"]);
+    let junk = d.join("junk.safetensors");
+    std::fs::write(&junk, b"not a checkpoint at all").unwrap();
+    let none = d.join("avg-none.safetensors");
+    let o = tssr(&["average", s(&ckpt), s(&junk), "--out", s(&none)]);
+    assert!(o.status.code() == Some(1) && stderr(&o).contains("junk.safetensors") && !none.exists(), "{}", stderr(&o));
+    assert_eq!(tssr(&["average", s(&ckpt), "--out", s(&none)]).status.code(), Some(2), "one input is a usage error");
+
     // Refused requests: each a clear error, nothing written.
     let garbage = d.join("garbage.safetensors");
     std::fs::write(&garbage, b"not a checkpoint at all").unwrap();

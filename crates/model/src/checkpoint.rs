@@ -211,9 +211,78 @@ pub fn export_weights(src: &Path, dst: &Path, dtype: DType) -> Result<u64> {
     Ok(std::fs::metadata(dst).map(|m| m.len()).unwrap_or(0))
 }
 
+/// Metadata key of an averaged checkpoint's sources ([`average_weights`]).
+pub const AVERAGED_FROM_KEY: &str = "averaged_from";
+
+/// One input of [`average_weights`], as recorded in the output's metadata.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AveragedFrom {
+    /// The input's path, as given.
+    pub path: String,
+    /// Its training step, when its metadata says.
+    pub step: Option<u64>,
+}
+
+/// Write the element-wise mean of the model weights of `srcs` to `dst`, an inference checkpoint
+/// (checkpoint averaging, a uniform "model soup": Wortsman et al. 2022, weights of one lineage
+/// averaged; ours, not the paper's). Every input must hold the same config; optimiser state is
+/// dropped; f16/bf16 inputs are widened and the sum is taken in f32 in the inputs' order (no wider copy
+/// of a large network is held). The metadata is
+/// the last input's (its training settings, so `tssr validate` rebuilds that run's shapes) plus
+/// [`AVERAGED_FROM_KEY`]: each input's path (as given) and step, in order. Returns those.
+pub fn average_weights(srcs: &[&Path], dst: &Path) -> Result<Vec<AveragedFrom>> {
+    let Some((&first, rest)) = srcs.split_first() else {
+        return Err(ModelError::Input("averaging needs at least one checkpoint".into()));
+    };
+    let from = |path: &Path, l: &Loaded| AveragedFrom {
+        path: path.display().to_string(),
+        step: l.metadata.get("step").and_then(|s| s.parse().ok()),
+    };
+    let base = load_weights(first, &Device::Cpu)?;
+    let mut sum = varmap_tensors(&base.varmap);
+    let mut sources = vec![from(first, &base)];
+    let mut metadata = base.metadata.clone();
+    for &path in rest {
+        let l = load_weights(path, &Device::Cpu)?;
+        if l.config != base.config {
+            let fields = config_differences(&base.config, &l.config);
+            return Err(err(
+                path,
+                format!(
+                    "its config differs from {}'s ({}): only one network's weights average",
+                    first.display(),
+                    fields
+                ),
+            ));
+        }
+        for (k, t) in varmap_tensors(&l.varmap) {
+            let acc = sum.get_mut(&k).expect("the same config has the same weights");
+            *acc = (&*acc + t)?;
+        }
+        sources.push(from(path, &l));
+        metadata = l.metadata;
+    }
+    let n = srcs.len() as f64;
+    let mean = sum.into_iter().map(|(k, t)| Ok((k, (t / n)?))).collect::<Result<_>>()?;
+    metadata.insert(AVERAGED_FROM_KEY.into(), serde_json::to_string(&sources).expect("sources serialise"));
+    save(dst, &base.config, &mean, &metadata)?;
+    Ok(sources)
+}
+
+/// The top-level config fields in which `a` and `b` differ, comma-separated.
+fn config_differences(a: &Config, b: &Config) -> String {
+    let (a, b) = (serde_json::to_value(a), serde_json::to_value(b));
+    let (Ok(serde_json::Value::Object(a)), Ok(serde_json::Value::Object(b))) = (a, b) else {
+        return "the stored configs".into();
+    };
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    keys.into_iter().filter(|k| a.get(*k) != b.get(*k)).map(|k| k.as_str()).collect::<Vec<_>>().join(", ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::max_abs_diff;
     use crate::tssr::network::TssrNet;
     use candle_nn::VarBuilder;
 
@@ -335,5 +404,71 @@ mod tests {
         )
         .unwrap();
         assert!(load(&plain, &Device::Cpu, &[]).err().unwrap().to_string().contains("not a tssr checkpoint"));
+    }
+
+    /// The average of two checkpoints is their element-wise mean, with optimiser state and f16
+    /// storage undone, the last input's metadata and the sources recorded; an average of one is the
+    /// input itself.
+    #[test]
+    fn average_is_the_element_wise_mean() {
+        let dir = tempfile::tempdir().unwrap();
+        let dev = Device::Cpu;
+        let net = |seed: u64| {
+            let (vm, _) = crate::nn::init::seeded(&tiny(), seed, &dev, TssrNet::new).unwrap();
+            vm
+        };
+        let (a, b) = (net(1), net(2));
+        let (pa, pb) = (dir.path().join("a.safetensors"), dir.path().join("b.safetensors"));
+        let mut with_state = varmap_tensors(&a);
+        with_state.insert("optim.m.x".into(), Tensor::ones(3, DType::F32, &dev).unwrap());
+        save(&pa, &tiny(), &with_state, &BTreeMap::from([("step".into(), "3".into())])).unwrap();
+        let half: BTreeMap<_, _> =
+            varmap_tensors(&b).into_iter().map(|(k, t)| (k, t.to_dtype(DType::F16).unwrap())).collect();
+        save(&pb, &tiny(), &half, &BTreeMap::from([("step".into(), "5".into()), ("x".into(), "y".into())])).unwrap();
+        let out = dir.path().join("avg.safetensors");
+        let sources = average_weights(&[&pa, &pb], &out).unwrap();
+        assert_eq!(
+            sources,
+            [
+                AveragedFrom { path: pa.display().to_string(), step: Some(3) },
+                AveragedFrom { path: pb.display().to_string(), step: Some(5) }
+            ]
+        );
+        let l = load(&out, &dev, &[]).unwrap();
+        assert_eq!((l.metadata["step"].as_str(), l.metadata["x"].as_str()), ("5", "y"));
+        let recorded: Vec<AveragedFrom> = serde_json::from_str(&l.metadata[AVERAGED_FROM_KEY]).unwrap();
+        assert_eq!(recorded, sources);
+        let (ta, tb, tm) = (varmap_tensors(&a), varmap_tensors(&b), varmap_tensors(&l.varmap));
+        let mut moved = 0;
+        for (k, m) in &tm {
+            let b16 = tb[k].to_dtype(DType::F16).unwrap().to_dtype(DType::F32).unwrap();
+            let want = ((&ta[k] + b16).unwrap() / 2.0).unwrap();
+            assert!(max_abs_diff(m, &want) <= 1e-7, "{k}");
+            moved += usize::from(max_abs_diff(m, &ta[k]) > 0.0);
+        }
+        assert!(moved > tm.len() / 2, "the inputs differ, so most means differ from either");
+        let one = dir.path().join("one.safetensors");
+        average_weights(&[&pa], &one).unwrap();
+        for (k, t) in varmap_tensors(&load(&one, &dev, &[]).unwrap().varmap) {
+            assert_eq!(max_abs_diff(&t, &ta[&k]), 0.0, "{k}");
+        }
+    }
+
+    #[test]
+    fn average_refuses_different_networks_and_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (p, _) = saved(dir.path());
+        let wide = Config { d_model: 64, ctx_dim: 64, ..tiny() };
+        let vm = VarMap::new();
+        TssrNet::new(&wide, VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+        let q = dir.path().join("wide.safetensors");
+        save(&q, &wide, &varmap_tensors(&vm), &BTreeMap::new()).unwrap();
+        let out = dir.path().join("avg.safetensors");
+        let e = average_weights(&[&p, &q], &out).err().unwrap().to_string();
+        assert!(e.contains("wide.safetensors") && e.contains("d_model") && e.contains("ctx_dim"), "{e}");
+        assert!(!out.exists(), "nothing written");
+        let e = average_weights(&[&p, &dir.path().join("absent.safetensors")], &out).err().unwrap().to_string();
+        assert!(e.contains("absent.safetensors"), "{e}");
+        assert!(average_weights(&[], &out).is_err());
     }
 }

@@ -38,7 +38,10 @@ pub mod tssr;
 
 pub use arch::{matched_config, Network};
 pub use candidates::{candidate_seed, Choice};
-pub use checkpoint::{describe as describe_checkpoint, export_weights, CheckpointInfo, OPTIMIZER_PREFIX};
+pub use checkpoint::{
+    average_weights, describe as describe_checkpoint, export_weights, AveragedFrom, CheckpointInfo, AVERAGED_FROM_KEY,
+    OPTIMIZER_PREFIX,
+};
 pub use config::{Arch, Config, ContextKind, RopeDispatch, RopeKind, RopeSemantics, Windows, Wiring};
 pub use device::{open as open_device, DeviceChoice, Opened};
 pub use edit::{evaluate_edit, Edit, EditOptions, EditOutcome, EditRow, EditTask, Region};
