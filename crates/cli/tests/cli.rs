@@ -305,6 +305,16 @@ fn train_resume_generate_and_eval() {
     let o = tssr(&["validate", "--checkpoint", s(&avg), "--items", "2", "--json"]);
     let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(w["own_clouds"], v["own_clouds"]);
+    // Another run's shapes: --run-seed draws them from its seed (the micro run's is 0 here).
+    let seed = v["seed"].as_u64().unwrap();
+    let other = |run_seed: u64| {
+        let o =
+            tssr(&["validate", "--checkpoint", s(&avg), "--items", "2", "--json", "--run-seed", &run_seed.to_string()]);
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    assert_eq!(other(seed)["own_clouds"], v["own_clouds"], "its own seed: the run's shapes");
+    assert_ne!(other(seed + 1)["own_clouds"], v["own_clouds"], "another seed: other clouds and masks");
+    assert_eq!(other(seed + 1)["seed"], seed + 1);
     let junk = d.join("junk.safetensors");
     std::fs::write(&junk, b"not a checkpoint at all").unwrap();
     let none = d.join("avg-none.safetensors");

@@ -57,6 +57,6 @@ pub use train::optim::{AdamWConfig, Cooldown};
 pub use train::run_dir::{LogLine, RunDir};
 pub use train::schedule::{Schedule, ScheduleChange};
 pub use train::trainer::{TrainSettings, Trainer};
-pub use tssr::sampler::{InvalidOption, Method, SamplerOptions, StepReport, Turn};
+pub use tssr::sampler::{InvalidOption, Method, SamplerOptions, StepReport, Turn, UnknownName};
 pub use tssr::TrainOptions;
 pub use tssr_kernels as kernels;

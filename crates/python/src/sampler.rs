@@ -48,25 +48,8 @@ impl Options {
         turn: Option<String>,
         seed: u64,
     ) -> PyResult<Self> {
-        let method = match method.replace('_', "-").as_str() {
-            "hybrid" => Method::Hybrid,
-            "mask-only" => Method::MaskOnly,
-            "released" => Method::Released,
-            _ => {
-                return Err(invalid(format!(
-                    "method must be \"hybrid\", \"mask-only\" or \"released\", got {method:?}"
-                )))
-            }
-        };
-        let turn = match turn.as_deref() {
-            None => None,
-            Some("none") => Some(Turn::None),
-            Some("footprint") => Some(Turn::Footprint),
-            Some("alternate") => Some(Turn::Alternate),
-            Some(other) => {
-                return Err(invalid(format!("turn must be \"none\", \"footprint\" or \"alternate\", got {other:?}")))
-            }
-        };
+        let method = method.parse::<Method>().map_err(|e| invalid(e.to_string()))?;
+        let turn = turn.as_deref().map(str::parse::<Turn>).transpose().map_err(|e| invalid(e.to_string()))?;
         // The tuned defaults; the release's for the released sampler (the CLI's).
         let d = tssr_model::SamplerOptions::for_method(method);
         let opts = tssr_model::SamplerOptions {

@@ -3,17 +3,6 @@
 use anyhow::Result;
 use tssr_model::{Method, SamplerOptions, Turn};
 
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MethodArg {
-    /// Algorithm 2: sculptor, refiner, φ re-masking.
-    Hybrid,
-    /// The sculptor alone (confidence-ordered unmasking).
-    MaskOnly,
-    /// The authors' released sampler: argmax sculptor, argmax refiner, classifier re-masking with
-    /// probability (1 − p)·linspace(0.2, 0.9, T); T = 200 unless --steps says.
-    Released,
-}
-
 /// Sampler flags (method.md §5); the defaults are the settings tuned on the validation split.
 #[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SamplerArgs {
@@ -26,9 +15,12 @@ pub struct SamplerArgs {
     /// τ: 0 is greedy; above 0 samples from softmax(logits/τ).
     #[arg(long, default_value_t = SamplerOptions::default().temperature, allow_negative_numbers = true)]
     pub temperature: f64,
-    /// The sampler (`--sampler` is the same flag).
-    #[arg(long, alias = "sampler", value_enum, default_value_t = MethodArg::Hybrid)]
-    pub method: MethodArg,
+    /// The sampler (`--sampler` is the same flag): hybrid (Algorithm 2: sculptor, refiner, φ
+    /// re-masking), mask-only (the sculptor alone, confidence-ordered unmasking) or released (the
+    /// authors' released sampler: argmax sculptor, argmax refiner, classifier re-masking with
+    /// probability (1 − p)·linspace(0.2, 0.9, T); T = 200 unless --steps says).
+    #[arg(long, alias = "sampler", default_value = Method::Hybrid.name(), value_parser = names::<Method>(&Method::NAMES))]
+    pub method: Method,
     /// Also re-mask faces that are degenerate or repeat an earlier face (hybrid; an addition to
     /// Algorithm 2): true or false.
     #[arg(long, default_value_t = SamplerOptions::default().remask_invalid, action = clap::ArgAction::Set)]
@@ -75,48 +67,24 @@ pub struct SamplerArgs {
     /// Which candidates see the input turned about the up axis so that the smallest rectangle
     /// holding it, seen from above, is square to the axes (as the training shapes are; the mesh is
     /// turned back): none, footprint (every one) or alternate (the 2nd, 4th, …).
-    #[arg(long, value_enum, default_value_t = TurnArg::from(SamplerOptions::default().turn))]
-    pub turn: TurnArg,
+    #[arg(long, default_value = SamplerOptions::default().turn.name(), value_parser = names::<Turn>(&Turn::NAMES))]
+    pub turn: Turn,
 }
 
-/// [`Turn`] on the command line.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TurnArg {
-    /// Every run sees the input as given.
-    None,
-    /// Every run sees the input turned square to its footprint.
-    Footprint,
-    /// The candidates alternate: as given, turned, as given, …
-    Alternate,
-}
-
-impl From<Turn> for TurnArg {
-    fn from(t: Turn) -> TurnArg {
-        match t {
-            Turn::None => TurnArg::None,
-            Turn::Footprint => TurnArg::Footprint,
-            Turn::Alternate => TurnArg::Alternate,
-        }
-    }
-}
-
-impl From<TurnArg> for Turn {
-    fn from(t: TurnArg) -> Turn {
-        match t {
-            TurnArg::None => Turn::None,
-            TurnArg::Footprint => Turn::Footprint,
-            TurnArg::Alternate => Turn::Alternate,
-        }
-    }
+/// A parser for one of an option's `names` into the model's type (its `FromStr` takes exactly them).
+fn names<T>(names: &'static [&'static str]) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::fmt::Debug,
+{
+    clap::builder::TypedValueParser::map(clap::builder::PossibleValuesParser::new(names), |s: String| {
+        s.parse::<T>().expect("PossibleValuesParser passes only the listed names")
+    })
 }
 
 impl SamplerArgs {
     pub fn options(&self, seed: u64) -> Result<SamplerOptions> {
-        let d = SamplerOptions::for_method(match self.method {
-            MethodArg::Hybrid => Method::Hybrid,
-            MethodArg::MaskOnly => Method::MaskOnly,
-            MethodArg::Released => Method::Released,
-        });
+        let d = SamplerOptions::for_method(self.method);
         let opts = SamplerOptions {
             method: d.method,
             steps: self.steps.unwrap_or(d.steps),
@@ -134,7 +102,7 @@ impl SamplerArgs {
             fit: self.fit,
             orient: self.orient,
             candidates: self.candidates.unwrap_or(d.candidates),
-            turn: self.turn.into(),
+            turn: self.turn,
         };
         // The ranges clap cannot check (σ, τ and the fit are floats), with the flag's name.
         opts.check().map_err(|e| anyhow::anyhow!("--{} {}", e.name.replace('_', "-"), e.problem))?;

@@ -137,6 +137,80 @@ impl Turn {
     }
 }
 
+impl Method {
+    /// Every sampler, in the order of [`Method::NAMES`].
+    pub const ALL: [Method; 3] = [Method::Hybrid, Method::MaskOnly, Method::Released];
+    /// The names the front ends take (`--method`, Python's `method=`; `_` reads as `-`).
+    pub const NAMES: [&'static str; 3] = ["hybrid", "mask-only", "released"];
+
+    /// This sampler's name.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = UnknownName;
+    fn from_str(s: &str) -> std::result::Result<Method, UnknownName> {
+        by_name("method", s, &Self::NAMES, &Self::ALL)
+    }
+}
+
+impl Turn {
+    /// Every turn setting, in the order of [`Turn::NAMES`].
+    pub const ALL: [Turn; 3] = [Turn::None, Turn::Footprint, Turn::Alternate];
+    /// The names the front ends take (`--turn`, Python's `turn=`).
+    pub const NAMES: [&'static str; 3] = ["none", "footprint", "alternate"];
+
+    /// This setting's name.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::str::FromStr for Turn {
+    type Err = UnknownName;
+    fn from_str(s: &str) -> std::result::Result<Turn, UnknownName> {
+        by_name("turn", s, &Self::NAMES, &Self::ALL)
+    }
+}
+
+/// A name that is none of an option's choices.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{option} must be {}, got {got:?}", choices(names))]
+pub struct UnknownName {
+    /// The option (the CLI's flag without `--`).
+    pub option: &'static str,
+    /// What was given.
+    pub got: String,
+    /// The choices.
+    pub names: &'static [&'static str],
+}
+
+/// `"a", "b" or "c"`.
+fn choices(names: &[&str]) -> String {
+    let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
+    match quoted.split_last() {
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        None => String::new(),
+    }
+}
+
+fn by_name<T: Copy>(
+    option: &'static str,
+    s: &str,
+    names: &'static [&'static str],
+    all: &[T],
+) -> std::result::Result<T, UnknownName> {
+    let wanted = s.replace('_', "-");
+    names.iter().position(|n| *n == wanted).map(|i| all[i]).ok_or_else(|| UnknownName {
+        option,
+        got: s.to_string(),
+        names,
+    })
+}
+
 fn one() -> usize {
     1
 }
@@ -631,6 +705,23 @@ pub fn sample_canvas(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each name parses to its variant and back (`_` reads as `-`); anything else is refused with
+    /// every choice listed.
+    #[test]
+    fn names_parse_to_their_variants() {
+        for (m, n) in Method::ALL.into_iter().zip(Method::NAMES) {
+            assert_eq!((n.parse::<Method>(), m.name()), (Ok(m), n));
+        }
+        for (t, n) in Turn::ALL.into_iter().zip(Turn::NAMES) {
+            assert_eq!((n.parse::<Turn>(), t.name()), (Ok(t), n));
+        }
+        assert_eq!("mask_only".parse::<Method>(), Ok(Method::MaskOnly));
+        let e = "fast".parse::<Method>().unwrap_err().to_string();
+        assert_eq!(e, r#"method must be "hybrid", "mask-only" or "released", got "fast""#);
+        let e = "Sideways".parse::<Turn>().unwrap_err().to_string();
+        assert_eq!(e, r#"turn must be "none", "footprint" or "alternate", got "Sideways""#);
+    }
     use crate::config::Config;
     use crate::nn::init::seeded_network;
     use crate::tssr::canvas::Slot;
