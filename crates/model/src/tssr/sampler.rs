@@ -127,6 +127,16 @@ pub enum Turn {
 }
 
 impl Turn {
+    /// Every turn setting, in the order of [`Turn::NAMES`].
+    pub const ALL: [Turn; 3] = [Turn::None, Turn::Footprint, Turn::Alternate];
+    /// The names the front ends take (`--turn`, Python's `turn=`).
+    pub const NAMES: [&'static str; 3] = ["none", "footprint", "alternate"];
+
+    /// This setting's name.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
     /// Whether candidate `k` (from 0) sees the input turned.
     pub fn turns(self, k: usize) -> bool {
         match self {
@@ -153,18 +163,6 @@ impl std::str::FromStr for Method {
     type Err = UnknownName;
     fn from_str(s: &str) -> std::result::Result<Method, UnknownName> {
         by_name("method", s, &Self::NAMES, &Self::ALL)
-    }
-}
-
-impl Turn {
-    /// Every turn setting, in the order of [`Turn::NAMES`].
-    pub const ALL: [Turn; 3] = [Turn::None, Turn::Footprint, Turn::Alternate];
-    /// The names the front ends take (`--turn`, Python's `turn=`).
-    pub const NAMES: [&'static str; 3] = ["none", "footprint", "alternate"];
-
-    /// This setting's name.
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self as usize]
     }
 }
 
