@@ -6,7 +6,7 @@
 //! rectangle (it has a side on an edge of the convex hull), so a shape turned by any yaw can be
 //! turned back onto the axes, up to a quarter turn.
 
-use crate::geom::{Aabb, V3};
+use crate::geom::{turn_about_z, Aabb, V3};
 
 /// What a shape looks like from above for turning it about the up axis: the convex hull of its
 /// points' `xy` projections, and their height range.
@@ -64,13 +64,6 @@ impl Footprint {
         }
         b
     }
-}
-
-/// `p` turned by `angle` radians counter-clockwise about the z axis.
-#[inline]
-pub fn turn_about_z(p: V3, angle: f64) -> V3 {
-    let (s, c) = angle.sin_cos();
-    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
 }
 
 /// The area of the rectangle with sides along `θ` and `θ + π/2` that holds `hull`.

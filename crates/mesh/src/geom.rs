@@ -54,6 +54,13 @@ pub fn normalize(a: V3) -> V3 {
     }
 }
 
+/// `p` turned by `angle` radians counter-clockwise about the z axis.
+#[inline]
+pub fn turn_about_z(p: V3, angle: f64) -> V3 {
+    let (s, c) = angle.sin_cos();
+    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+}
+
 /// Twice the area vector of triangle (a, b, c): its direction is the face normal.
 #[inline]
 pub fn triangle_cross(a: V3, b: V3, c: V3) -> V3 {

@@ -16,6 +16,14 @@ const FORMAT_KEY: &str = "format";
 const FORMAT: &str = "tssr-checkpoint-v1";
 const CONFIG_KEY: &str = "config";
 
+/// Metadata key of the training step a checkpoint was saved at (the trainer writes it).
+pub(crate) const STEP_KEY: &str = "step";
+
+/// The training step in a checkpoint's `metadata`, when it says.
+pub(crate) fn trained_step(metadata: &BTreeMap<String, String>) -> Option<u64> {
+    metadata.get(STEP_KEY).and_then(|s| s.parse().ok())
+}
+
 /// Name prefix of the optimiser state that a training checkpoint holds beside the weights.
 pub const OPTIMIZER_PREFIX: &str = "optim.";
 
@@ -234,10 +242,8 @@ pub fn average_weights(srcs: &[&Path], dst: &Path) -> Result<Vec<AveragedFrom>> 
     let Some((&first, rest)) = srcs.split_first() else {
         return Err(ModelError::Input("averaging needs at least one checkpoint".into()));
     };
-    let from = |path: &Path, l: &Loaded| AveragedFrom {
-        path: path.display().to_string(),
-        step: l.metadata.get("step").and_then(|s| s.parse().ok()),
-    };
+    let from =
+        |path: &Path, l: &Loaded| AveragedFrom { path: path.display().to_string(), step: trained_step(&l.metadata) };
     let base = load_weights(first, &Device::Cpu)?;
     let mut sum = varmap_tensors(&base.varmap);
     let mut sources = vec![from(first, &base)];

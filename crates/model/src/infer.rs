@@ -15,7 +15,7 @@ use rand::seq::index::sample as sample_indices;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tssr_mesh::fit::{fit_vertices, FitOptions, FitReport};
-use tssr_mesh::footprint::{turn_about_z, Footprint};
+use tssr_mesh::footprint::Footprint;
 use tssr_mesh::io::Input;
 use tssr_mesh::orient::{orient_faces_after, OrientReport};
 use tssr_mesh::pointcloud::sample_points;
@@ -125,7 +125,7 @@ impl Condition {
     /// are (the turned footprint's bounding box: centre to 0, longest side to 1).
     pub fn turned(&self, angle: f64) -> Result<Turned> {
         let normalization = Normalization::of_box(&self.footprint.turned_box(-angle))?;
-        let turn = |v: [f32; 3]| turn_about_z(geom::to64(v), -angle);
+        let turn = |v: [f32; 3]| geom::turn_about_z(geom::to64(v), -angle);
         let points = self.cloud.points().iter().map(|&p| geom::to32(normalization.apply(turn(p)))).collect();
         let normals = self.cloud.normals().iter().map(|&n| geom::to32(turn(n))).collect();
         Ok(Turned { cloud: PointCloud::new(points, Some(normals))?, angle, normalization })
@@ -161,7 +161,8 @@ pub struct Turned {
 impl Turned {
     /// A mesh in the turned unit frame, in the condition's unit frame.
     pub fn back(&self, mesh: &Mesh) -> Result<Mesh> {
-        Ok(mesh.map_vertices(|q| geom::to32(turn_about_z(self.normalization.invert(geom::to64(q)), self.angle)))?)
+        Ok(mesh
+            .map_vertices(|q| geom::to32(geom::turn_about_z(self.normalization.invert(geom::to64(q)), self.angle)))?)
     }
 }
 
@@ -252,7 +253,7 @@ impl Model {
 
     /// The training step the checkpoint was saved at, when it says.
     pub fn trained_steps(&self) -> Option<u64> {
-        self.metadata.get("step").and_then(|s| s.parse().ok())
+        checkpoint::trained_step(&self.metadata)
     }
 
     /// Check a request before any work: face count within the config's limit.
@@ -466,7 +467,7 @@ mod tests {
         use tssr_mesh::shapes::{procedural, Family, ShapeOptions, Yaw};
         let opts = ShapeOptions { families: vec![Family::Box], yaw: Yaw::None, ..Default::default() };
         let shape = procedural(1, &opts).mesh;
-        let turned = shape.map_vertices(|v| geom::to32(turn_about_z(geom::to64(v), yaw))).unwrap();
+        let turned = shape.map_vertices(|v| geom::to32(geom::turn_about_z(geom::to64(v), yaw))).unwrap();
         Condition::from_mesh(&turned, UpAxis::Z, m.config().points, seed).unwrap()
     }
 
@@ -513,7 +514,7 @@ mod tests {
         let view = cond.turned(g.turn).unwrap();
         let slack = plain.fit / f64::from(m.config().bins) + 1e-5;
         for &v in g.unit.vertices() {
-            let q = view.normalization.apply(turn_about_z(geom::to64(v), -g.turn));
+            let q = view.normalization.apply(geom::turn_about_z(geom::to64(v), -g.turn));
             assert!(q.iter().all(|c| c.abs() <= 0.5 + slack), "{v:?} → {q:?}");
         }
         assert_eq!(g.mesh, cond.frame.mesh_from_unit(&g.unit).unwrap());

@@ -111,8 +111,7 @@ impl Part {
 
     /// Rotate about the z axis by `angle` radians (counter-clockwise seen from above).
     pub(crate) fn rotate_z(self, angle: f64) -> Part {
-        let (s, c) = angle.sin_cos();
-        self.map(|p| [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]])
+        self.map(|p| geom::turn_about_z(p, angle))
     }
 
     /// Stand a part built lying on the xy plane up: `(x, y, z) → (x, −z, y)`, a rotation of +90° about

@@ -513,10 +513,7 @@ impl YawTurn {
             YawTurn::Quarter(1) => [-p[1], p[0], p[2]],
             YawTurn::Quarter(2) => [-p[0], -p[1], p[2]],
             YawTurn::Quarter(_) => [p[1], -p[0], p[2]],
-            YawTurn::Angle(a) => {
-                let (s, c) = a.sin_cos();
-                [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
-            }
+            YawTurn::Angle(a) => crate::geom::turn_about_z(p, a),
         }
     }
 }

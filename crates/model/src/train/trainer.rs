@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use tssr_mesh::tokenizer::Vocab;
 
 use crate::arch::Network;
-use crate::checkpoint::{self, varmap_tensors};
+use crate::checkpoint::{self, trained_step, varmap_tensors, STEP_KEY};
 use crate::config::Config;
 use crate::data::{derive, validation_seed, DataOptions, Dataset, FolderScan, Item, Source};
 use crate::error::{ModelError, Result};
@@ -28,7 +28,6 @@ use crate::tssr::TrainOptions;
 use crate::data::{TAG_INIT, TAG_NOISE, TAG_VALIDATION};
 
 /// Metadata keys of a training checkpoint.
-const KEY_STEP: &str = "step";
 const KEY_SETTINGS: &str = "train_settings";
 const KEY_WALL: &str = "train_wall_s";
 const KEY_SCHEDULE: &str = "train_schedule";
@@ -161,11 +160,7 @@ impl Trainer {
                 .ok_or_else(|| bad("no training settings: not a training checkpoint".into()))?,
         )
         .map_err(|e| bad(format!("training settings: {e}")))?;
-        let step: u64 = loaded
-            .metadata
-            .get(KEY_STEP)
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| bad("no step in the metadata".into()))?;
+        let step = trained_step(&loaded.metadata).ok_or_else(|| bad("no step in the metadata".into()))?;
         let wall: f64 = loaded.metadata.get(KEY_WALL).and_then(|s| s.parse().ok()).unwrap_or(0.0);
         let net = Network::new(
             &loaded.config,
@@ -267,7 +262,7 @@ impl Trainer {
     /// The metadata of both kinds of checkpoint: step, settings, schedule, training wall time so far.
     fn metadata(&self, wall_this_session: f64) -> BTreeMap<String, String> {
         BTreeMap::from([
-            (KEY_STEP.to_string(), self.step_count().to_string()),
+            (STEP_KEY.to_string(), self.step_count().to_string()),
             (KEY_SETTINGS.to_string(), serde_json::to_string(&self.settings).expect("settings serialise")),
             (KEY_SCHEDULE.to_string(), serde_json::to_string(&self.schedule).expect("schedule serialises")),
             (KEY_WALL.to_string(), format!("{:.3}", self.wall_before + wall_this_session)),
